@@ -1,0 +1,1 @@
+"""Geometry in the local NED frame: geodetic conversion, fence files and vectorised obstacle queries."""

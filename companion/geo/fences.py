@@ -1,0 +1,166 @@
+"""The in-memory fence set: exclusion and inclusion zones in the local NED frame, plus the
+scenario's start, goal, waypoints and map bounds.
+
+Every file format (GeoJSON, QGroundControl .plan, QGC WPL fences and missions, ArduPilot's
+legacy fence list, Mission Planner .poly, the local scenario JSON, the vehicle's own fence
+download) is read into this one type; the readers and writers live in ``companion.geo.formats``.
+Coordinates are local metres, ``[north_m, east_m]``; ``frame`` is the geodetic anchor when
+the source was geographic (or gave an origin), so a fence set can be re-projected onto
+another origin (the vehicle's EKF origin in flight).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Literal
+
+import numpy as np
+
+from companion.geo.frames import LocalFrame
+
+Role = Literal["exclusion", "inclusion"]
+Kind = Literal["polygon", "circle"]
+
+
+@dataclass(frozen=True)
+class Zone:
+    """One fence zone in the local frame.
+
+    ``polygon``: ``vertices_ne`` (K, 2), K >= 3, open ring (first vertex not repeated),
+    counter-clockwise or clockwise. ``circle``: ``vertices_ne`` (1, 2) is the centre and
+    ``radius_m`` > 0. ``rotated`` marks a polygon that is a rectangle not aligned with the axes.
+    """
+
+    role: Role
+    kind: Kind
+    vertices_ne: np.ndarray
+    radius_m: float = 0.0
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        v = np.asarray(self.vertices_ne, dtype=float).reshape(-1, 2)
+        v.setflags(write=False)
+        object.__setattr__(self, "vertices_ne", v)
+
+    @property
+    def is_axis_rect(self) -> bool:
+        """True for a 4-vertex polygon whose edges are all parallel to the axes."""
+        if self.kind != "polygon" or len(self.vertices_ne) != 4:
+            return False
+        v = self.vertices_ne
+        d = np.roll(v, -1, axis=0) - v
+        scale = max(float(np.ptp(v[:, 0])), float(np.ptp(v[:, 1])), 1.0)
+        return bool(np.all(np.min(np.abs(d), axis=1) <= 1e-9 * scale)) and bool(
+            np.all(np.abs(d[:, 0]) + np.abs(d[:, 1]) > 0)
+        )
+
+    def bbox(self) -> tuple[float, float, float, float]:
+        """(xmin, ymin, xmax, ymax) in metres."""
+        if self.kind == "circle":
+            c = self.vertices_ne[0]
+            r = self.radius_m
+            return (float(c[0] - r), float(c[1] - r), float(c[0] + r), float(c[1] + r))
+        v = self.vertices_ne
+        return (float(v[:, 0].min()), float(v[:, 1].min()), float(v[:, 0].max()), float(v[:, 1].max()))
+
+    def to_shapely(self):
+        """The zone as a shapely geometry in local (north, east) coordinates (x = north)."""
+        import shapely
+
+        if self.kind == "circle":
+            return shapely.Point(self.vertices_ne[0]).buffer(self.radius_m, quad_segs=64)
+        return shapely.Polygon(self.vertices_ne)
+
+    def reprojected(self, src: LocalFrame, dst: LocalFrame) -> "Zone":
+        return replace(self, vertices_ne=src.reproject(self.vertices_ne, dst))
+
+
+@dataclass(frozen=True)
+class FenceSet:
+    """All zones of one source plus the scenario's points, in one local frame.
+
+    ``bounds`` (xmin, ymin, xmax, ymax) is the rectangular map area of a research scenario
+    (None for geographic files: the inclusion zones, if any, are the operating area).
+    ``waypoints_ne`` is (W, 2) in mission order; ``altitudes_m`` optional per waypoint
+    (relative to home), same length or empty.
+    """
+
+    zones: tuple[Zone, ...] = ()
+    frame: LocalFrame | None = None
+    bounds: tuple[float, float, float, float] | None = None
+    start_ne: np.ndarray | None = None
+    goal_ne: np.ndarray | None = None
+    waypoints_ne: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    altitudes_m: tuple[float, ...] = ()
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        for name in ("start_ne", "goal_ne"):
+            v = getattr(self, name)
+            if v is not None:
+                object.__setattr__(self, name, np.asarray(v, dtype=float).reshape(2))
+        object.__setattr__(self, "waypoints_ne", np.asarray(self.waypoints_ne, dtype=float).reshape(-1, 2))
+        object.__setattr__(self, "zones", tuple(self.zones))
+
+    @property
+    def exclusions(self) -> tuple[Zone, ...]:
+        return tuple(z for z in self.zones if z.role == "exclusion")
+
+    @property
+    def inclusions(self) -> tuple[Zone, ...]:
+        return tuple(z for z in self.zones if z.role == "inclusion")
+
+    def with_frame(self, frame: LocalFrame) -> "FenceSet":
+        """Re-project every coordinate onto ``frame`` (needs ``self.frame``; a local-only set gets
+        ``frame`` as its anchor unchanged)."""
+        if self.frame is None:
+            return replace(self, frame=frame)
+        src = self.frame
+        rp = lambda a: None if a is None else src.reproject(np.asarray(a).reshape(-1, 2), frame).reshape(np.shape(a))
+        return replace(
+            self,
+            zones=tuple(z.reprojected(src, frame) for z in self.zones),
+            frame=frame,
+            bounds=None if self.bounds is None else _reproject_bounds(self.bounds, src, frame),
+            start_ne=rp(self.start_ne),
+            goal_ne=rp(self.goal_ne),
+            waypoints_ne=src.reproject(self.waypoints_ne, frame) if len(self.waypoints_ne) else self.waypoints_ne,
+        )
+
+    def extent(self, pad_m: float = 0.0) -> tuple[float, float, float, float]:
+        """Bounding box of zones, bounds, start, goal and waypoints (xmin, ymin, xmax, ymax)."""
+        boxes = [z.bbox() for z in self.zones]
+        if self.bounds is not None:
+            boxes.append(self.bounds)
+        pts = [p for p in (self.start_ne, self.goal_ne) if p is not None] + list(self.waypoints_ne)
+        for p in pts:
+            boxes.append((p[0], p[1], p[0], p[1]))
+        if not boxes:
+            return (-pad_m, -pad_m, pad_m, pad_m)
+        b = np.asarray(boxes, dtype=float)
+        return (
+            float(b[:, 0].min() - pad_m),
+            float(b[:, 1].min() - pad_m),
+            float(b[:, 2].max() + pad_m),
+            float(b[:, 3].max() + pad_m),
+        )
+
+
+def _reproject_bounds(b, src: LocalFrame, dst: LocalFrame):
+    corners = np.array([[b[0], b[1]], [b[0], b[3]], [b[2], b[1]], [b[2], b[3]]])
+    c = src.reproject(corners, dst)
+    return (float(c[:, 0].min()), float(c[:, 1].min()), float(c[:, 0].max()), float(c[:, 1].max()))
+
+
+def rect_zone(xmin: float, ymin: float, xmax: float, ymax: float, role: Role = "exclusion", name: str = "") -> Zone:
+    """An axis-aligned rectangle (metres, local frame) as a polygon zone."""
+    return Zone(role, "polygon", np.array([[xmin, ymin], [xmax, ymin], [xmax, ymax], [xmin, ymax]]), name=name)
+
+
+def circle_zone(north_m: float, east_m: float, radius_m: float, role: Role = "exclusion", name: str = "") -> Zone:
+    return Zone(role, "circle", np.array([[north_m, east_m]]), radius_m=radius_m, name=name)
+
+
+def isfinite_all(*values: float) -> bool:
+    return all(math.isfinite(float(v)) for v in values)
