@@ -1,0 +1,100 @@
+"""Typed errors of the flight layer; each carries the exit code ``beeline fly`` returns for it."""
+
+from __future__ import annotations
+
+from companion.errors import BeelineError
+from companion.mavlink.errors import LinkTimeout
+
+# Exit codes of `beeline fly` / `beeline demo` (2 = bad input, as everywhere in Beeline).
+EXIT_OK = 0
+EXIT_FAILED = 1          # flew, but did not reach the goal (or a breach was counted, demo)
+EXIT_BAD_INPUT = 2
+EXIT_LINK = 3            # no vehicle, or the link was lost and the rule said abort
+EXIT_REJECTED = 4        # the autopilot refused a command (arm, mode, takeoff ...)
+EXIT_PILOT = 5           # the pilot took over (mode changed away from GUIDED/OFFBOARD)
+EXIT_STUCK = 6           # the planner found no feasible step / made no progress
+EXIT_SIGNING = 7         # the vehicle requires MAVLink 2 signing and ignores us
+EXIT_INTERRUPTED = 130   # Ctrl-C: the vehicle was told to hold
+
+
+class FlightError(BeelineError):
+    """Base of the flight errors."""
+
+    exit_code = EXIT_FAILED
+
+
+class NotReady(FlightError):
+    """The vehicle did not become ready (no heartbeat, no position, no home) in time."""
+
+    exit_code = EXIT_LINK
+
+
+class CommandTimeout(FlightError, LinkTimeout):
+    """A command got no COMMAND_ACK after all retries."""
+
+    exit_code = EXIT_LINK
+
+    def __init__(self, command: str, timeout_s: float, attempts: int) -> None:
+        self.command = command
+        self.attempts = attempts
+        LinkTimeout.__init__(self, f"COMMAND_ACK for {command} ({attempts} attempts)", timeout_s)
+
+
+class CommandRejected(FlightError):
+    """The autopilot answered a command with a MAV_RESULT other than ACCEPTED."""
+
+    exit_code = EXIT_REJECTED
+
+    def __init__(self, command: str, result: int, result_name: str = "", statustext: str = "") -> None:
+        self.command = command
+        self.result = result
+        self.result_name = result_name or str(result)
+        self.statustext = statustext
+        msg = f"the vehicle refused {command}: {self.result_name} ({result})"
+        if statustext:
+            msg += f' — "{statustext}"'
+        super().__init__(msg)
+
+
+class ModeChangedByPilot(FlightError):
+    """The vehicle left GUIDED/OFFBOARD while we were commanding it: someone else has control."""
+
+    exit_code = EXIT_PILOT
+
+    def __init__(self, mode: str | None, expected: str) -> None:
+        self.mode = mode
+        self.expected = expected
+        super().__init__(
+            f"the vehicle left {expected} (now {mode or 'unknown'}): a pilot or the autopilot took over; "
+            "the companion stopped commanding and will not take control back"
+        )
+
+
+class LinkLost(FlightError):
+    """The vehicle's heartbeat stopped and the link-loss rule says abort."""
+
+    exit_code = EXIT_LINK
+
+
+class SigningRefused(FlightError):
+    """The vehicle signs its traffic and ignores our unsigned commands (or our key is wrong)."""
+
+    exit_code = EXIT_SIGNING
+
+
+class PlanningStuck(FlightError):
+    """No feasible step, or no progress towards the goal for too long; the vehicle was told to hold."""
+
+    exit_code = EXIT_STUCK
+
+
+class MissionTransferError(FlightError):
+    """A mission / fence / rally upload or download failed (NACK, timeout, bad sequence)."""
+
+    exit_code = EXIT_LINK
+
+
+class Interrupted(FlightError):
+    """Ctrl-C: the vehicle was told to hold and the companion exited."""
+
+    exit_code = EXIT_INTERRUPTED
