@@ -75,6 +75,44 @@ class Zone:
     def reprojected(self, src: LocalFrame, dst: LocalFrame) -> "Zone":
         return replace(self, vertices_ne=src.reproject(self.vertices_ne, dst))
 
+    def problem(self) -> str | None:
+        """Why this zone cannot be used as a fence (a one-line reason), or None if it is sound.
+
+        Checks: known role and kind; finite coordinates; circle: one centre and a finite
+        radius > 0; polygon: >= 3 distinct vertices, not all on one line (zero area), and a
+        simple ring (shapely ``is_valid``: no self-intersection). Rotated rectangles and
+        non-convex polygons are fine. Self-intersection reasons end with shapely's location
+        ``[north east]`` in metres.
+        """
+        if self.role not in ("exclusion", "inclusion"):
+            return f"unknown role {self.role!r} (expected 'exclusion' or 'inclusion')"
+        v = self.vertices_ne
+        if not np.all(np.isfinite(v)):
+            return "coordinates must be finite numbers (found NaN or inf)"
+        if self.kind == "circle":
+            if len(v) != 1:
+                return f"a circle needs exactly one centre, got {len(v)} points"
+            if not math.isfinite(self.radius_m) or self.radius_m <= 0.0:
+                return f"circle radius must be a finite number > 0 m, got {self.radius_m!r}"
+            return None
+        if self.kind != "polygon":
+            return f"unknown zone kind {self.kind!r} (expected 'polygon' or 'circle')"
+        distinct = len(np.unique(np.round(v, 6), axis=0)) if len(v) else 0
+        if distinct < 3:
+            return f"polygon has {distinct} distinct vertices; at least 3 are needed"
+        import shapely
+
+        scale = max(float(np.ptp(v[:, 0])), float(np.ptp(v[:, 1])), 1e-9)
+        centred = v - v.mean(axis=0)
+        if np.linalg.svd(centred, compute_uv=False)[-1] <= 1e-9 * scale * math.sqrt(len(v)):
+            return "degenerate polygon: zero area (all vertices lie on one line)"
+        poly = shapely.Polygon(v)
+        if not poly.is_valid:
+            return f"self-intersecting polygon ({shapely.is_valid_reason(poly)})"
+        if poly.area <= 1e-12 * scale * scale:
+            return "degenerate polygon: zero area"
+        return None
+
 
 @dataclass(frozen=True)
 class FenceSet:
@@ -164,3 +202,19 @@ def circle_zone(north_m: float, east_m: float, radius_m: float, role: Role = "ex
 
 def isfinite_all(*values: float) -> bool:
     return all(math.isfinite(float(v)) for v in values)
+
+
+def open_ring(vertices_ne: np.ndarray, tol_m: float = 1e-3) -> np.ndarray:
+    """A polygon ring (K, 2) without consecutive repeats and without a closing vertex that
+    repeats the first (both within ``tol_m`` metres): the open ring ``Zone`` expects."""
+    v = np.asarray(vertices_ne, dtype=float).reshape(-1, 2)
+    if len(v) == 0:
+        return v
+    keep = [0]
+    for i in range(1, len(v)):
+        if np.max(np.abs(v[i] - v[keep[-1]])) > tol_m:
+            keep.append(i)
+    v = v[keep]
+    while len(v) > 1 and np.max(np.abs(v[-1] - v[0])) <= tol_m:
+        v = v[:-1]
+    return v
