@@ -1,0 +1,370 @@
+"""The companion loop: fences → local obstacles → one region-limited cABC step per planning cycle
+from the vehicle's *measured* position → the next setpoint, streamed by its own task.
+
+:class:`MissionRunner` owns one ``asyncio.TaskGroup`` with the setpoint streamer (default
+10 Hz, re-sends the last target), the failsafe guard, the track recorder and the optional rich
+status line; the planning cycles run in the owner itself, each step off the event loop
+(``asyncio.to_thread``) so the stream keeps its rate. A cycle replans when the vehicle is within
+``acceptance_m`` of the target or the target goes stale (``stale_s``). Legs (a goal, or a
+waypoint mission) are flown in order, then ``then`` = land | rtl | hold.
+
+Defence in depth: every planned step is re-checked (``segments_clear`` from the measured
+position and ``point_violations`` of the target) before it is streamed; a failing step is
+never sent. (The link reader and heartbeat sender are owned by the link's own TaskGroup, see
+:func:`companion.mavlink.link.open_link`.)
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Literal
+
+import numpy as np
+
+from companion.flight.errors import EXIT_OK, EXIT_FAILED, FlightError, PlanningStuck
+from companion.flight.failsafes import FailsafeConfig, StuckDetector, TakeoverWatch, guard
+from companion.flight.flightlog import FlightLog, zones_json
+from companion.flight.vehicle import Vehicle
+from companion.geo.fences import FenceSet
+from companion.geo.obstacles import ObstacleSet
+from companion.planning.config import PlannerConfig
+from companion.planning.planner import Planner, check_scenario, path_length
+
+log = logging.getLogger(__name__)
+
+Then = Literal["land", "rtl", "hold"]
+
+
+@dataclass(frozen=True, slots=True)
+class MissionConfig:
+    """How to fly. Times are wall-clock seconds; ``alt_m`` is above home."""
+
+    alt_m: float = 10.0
+    rate_hz: float = 10.0
+    acceptance_m: float = 1.0
+    stale_s: float = 5.0
+    then: Then = "land"
+    margin_m: float = 2.0
+    planner: PlannerConfig = field(default_factory=lambda: PlannerConfig(profile="safe", margin_m=2.0))
+    seed: int = 0
+    failsafe: FailsafeConfig = field(default_factory=FailsafeConfig)
+    status: bool = False
+    takeoff_timeout_s: float = 60.0
+    land_timeout_s: float = 120.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.alt_m) and self.alt_m > 0):
+            raise ValueError(f"altitude must be > 0 m, got {self.alt_m!r}")
+        if not (math.isfinite(self.rate_hz) and self.rate_hz > 2.0):
+            raise ValueError(f"setpoint rate must be > 2 Hz (PX4 leaves OFFBOARD below it), got {self.rate_hz!r}")
+        if not (math.isfinite(self.acceptance_m) and self.acceptance_m > 0):
+            raise ValueError(f"acceptance radius must be > 0 m, got {self.acceptance_m!r}")
+        if self.then not in ("land", "rtl", "hold"):
+            raise ValueError(f"--then must be land, rtl or hold, got {self.then!r}")
+
+
+@dataclass(slots=True)
+class MissionResult:
+    """What happened. ``track_ne`` (K, 2) is the measured track; times in seconds."""
+
+    reached: bool = False
+    legs_reached: int = 0
+    legs: int = 0
+    reason: str = ""
+    exit_code: int = EXIT_FAILED
+    error: FlightError | None = None
+    path_length_m: float = 0.0
+    flight_time_s: float = 0.0
+    setpoints_sent: int = 0
+    setpoint_rate_hz: float = 0.0
+    cycles: int = 0
+    plan_times_s: list[float] = field(default_factory=list)
+    track_ne: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    targets_ne: list[list[float]] = field(default_factory=list)
+    origin_source: str | None = None
+    dialect: str = ""
+    events: list[dict] = field(default_factory=list)
+    link_counters: dict = field(default_factory=dict)
+
+    def plan_ms(self, q: float) -> float:
+        return float(np.percentile(self.plan_times_s, q) * 1e3) if self.plan_times_s else float("nan")
+
+    def summary(self) -> dict:
+        return {
+            "reached": self.reached, "legs": f"{self.legs_reached}/{self.legs}", "reason": self.reason,
+            "path_length_m": round(self.path_length_m, 1), "flight_time_s": round(self.flight_time_s, 1),
+            "setpoints_sent": self.setpoints_sent, "setpoint_rate_hz": round(self.setpoint_rate_hz, 1),
+            "planning_cycles": self.cycles, "plan_p50_ms": round(self.plan_ms(50), 2), "plan_p99_ms": round(self.plan_ms(99), 2),
+            "origin": self.origin_source, "dialect": self.dialect,
+        }
+
+
+class MissionRunner:
+    """Flies ``legs_ne`` (W, 2) around ``fences`` (already in the vehicle's frame)."""
+
+    def __init__(self, vehicle: Vehicle, fences: FenceSet, legs_ne: np.ndarray, cfg: MissionConfig,
+                 flightlog: FlightLog | None = None, on_takeoff: Callable[[], None] | None = None) -> None:
+        self.vehicle = vehicle
+        self.fences = fences
+        self.legs = np.asarray(legs_ne, dtype=float).reshape(-1, 2)
+        self.cfg = cfg
+        self.flog = flightlog or FlightLog(None)
+        self.obstacles = ObstacleSet.from_fences(fences, margin_m=cfg.margin_m)
+        self.bounds = fences.bounds
+        self.rng = np.random.default_rng(cfg.seed)
+        self.result = MissionResult(legs=len(self.legs), dialect=vehicle.dialect.name, origin_source=vehicle.origin_source)
+        self.stuck = StuckDetector(cfg.failsafe)
+        self.watch = TakeoverWatch(vehicle)
+        self._track: list[tuple[float, float]] = []
+        self._leg = 0
+        self._last_plan_s = float("nan")
+        self._t_start: float | None = None
+        self._on_takeoff = on_takeoff
+
+    # ---------------------------------------------------------------- checks
+    def check(self, start_ne: np.ndarray) -> None:
+        """ScenarioError if the start or any leg end is inside an inflated zone / outside the area."""
+        prev = start_ne
+        for leg in self.legs:
+            check_scenario(self.obstacles, prev, leg, self.bounds)
+            prev = leg
+
+    def step_is_clear(self, a: np.ndarray, b: np.ndarray) -> bool:
+        """The last line of defence before a target is streamed."""
+        return bool(self.obstacles.segments_clear(a[None], b[None])[0]) and int(self.obstacles.point_violations(b[None])[0]) == 0
+
+    def _event(self, name: str, **fields) -> None:
+        rec = {"event": name, **fields}
+        self.result.events.append(rec)
+        self.flog.write("event", **rec)
+
+    # ---------------------------------------------------------------- run
+    async def run(self) -> MissionResult:
+        v = self.vehicle
+        start = v.position_ne()
+        self.check(start)
+        self.flog.write(
+            "start", dialect=v.dialect.name, origin=[v.frame.lat_deg, v.frame.lon_deg, v.frame.alt_m],
+            origin_source=v.origin_source, setpoint_frame=v.setpoint_frame, zones=zones_json(self.fences),
+            margin_m=self.cfg.margin_m, legs_ne=self.legs, start_ne=start, alt_m=self.cfg.alt_m,
+            rate_hz=self.cfg.rate_hz, planner=str(self.cfg.planner),
+        )
+        remove = v.link.add_listener(self.watch.on_message)
+        try:
+            async with asyncio.TaskGroup() as tg:
+                tasks = [
+                    tg.create_task(v.stream_setpoints(self.cfg.rate_hz), name="setpoint-streamer"),
+                    tg.create_task(guard(v, self.watch, self.cfg.failsafe, on_event=self._event), name="failsafe-guard"),
+                    tg.create_task(self._record(), name="track-recorder"),
+                ]
+                if self.cfg.status:
+                    tasks.append(tg.create_task(self._status(), name="status-line"))
+                try:
+                    await self._fly()
+                finally:
+                    for t in tasks:
+                        t.cancel()
+        except BaseExceptionGroup as eg:
+            err = _first_flight_error(eg)
+            if err is None:
+                raise
+            self._fail(err)
+        except FlightError as err:
+            self._fail(err)
+        except asyncio.CancelledError:
+            await self._hold_on_interrupt()
+            raise
+        finally:
+            remove()
+            self._finish()
+        return self.result
+
+    def _fail(self, err: FlightError) -> None:
+        v = self.vehicle
+        v.commanding = False
+        self.result.error = err
+        self.result.reason = str(err)
+        self.result.exit_code = err.exit_code
+        self._event("error", type=type(err).__name__, message=str(err))
+        log.error("%s", err)
+
+    async def _hold_on_interrupt(self) -> None:
+        v = self.vehicle
+        v.commanding = False
+        self.result.reason = "interrupted (Ctrl-C): the vehicle was told to hold"
+        self.result.exit_code = 130
+        if v.state.armed and not v.is_landed():
+            try:
+                async with asyncio.timeout(5):
+                    await v.hold()
+            except Exception as exc:
+                log.warning("hold on Ctrl-C failed: %s", exc)
+        self._event("interrupted")
+
+    def _finish(self) -> None:
+        r = self.result
+        v = self.vehicle
+        r.track_ne = np.asarray(self._track, dtype=float).reshape(-1, 2)
+        r.path_length_m = path_length(r.track_ne)
+        r.flight_time_s = 0.0 if self._t_start is None else time.monotonic() - self._t_start
+        st = v.stream_stats()
+        r.setpoints_sent, r.setpoint_rate_hz = st.sent, st.rate_hz
+        r.link_counters = v.link.counters.as_dict()
+        self.flog.write("end", **r.summary(), exit_code=r.exit_code, link=r.link_counters)
+
+    async def _fly(self) -> None:
+        v, cfg = self.vehicle, self.cfg
+        self._t_start = time.monotonic()
+        self._event("takeoff", alt_m=cfg.alt_m)
+        await v.takeoff(cfg.alt_m, cfg.takeoff_timeout_s)
+        self.watch.armed = True
+        if self._on_takeoff:
+            self._on_takeoff()
+        for i, goal in enumerate(self.legs):
+            self._leg = i
+            self._event("leg", index=i, goal_ne=goal)
+            await self._fly_leg(goal)
+            self.result.legs_reached = i + 1
+            self._event("leg_reached", index=i, goal_ne=goal)
+        self.result.reached = True
+        self.result.reason = "goal reached" if len(self.legs) == 1 else f"all {len(self.legs)} waypoints reached"
+        self.result.exit_code = EXIT_OK
+        self.watch.armed = False
+        self._event("then", action=cfg.then)
+        if cfg.then == "land":
+            await v.land(cfg.land_timeout_s)
+        elif cfg.then == "rtl":
+            await v.rtl()
+        else:
+            await v.hold()
+
+    async def _until_commanding(self) -> None:
+        while not self.vehicle.commanding:
+            await asyncio.sleep(0.05)
+
+    async def _fly_leg(self, goal: np.ndarray) -> None:
+        v, cfg = self.vehicle, self.cfg
+        planner = Planner(self.obstacles, goal, cfg.planner, self.bounds)
+        previous: np.ndarray | None = None
+        retries_left = cfg.failsafe.stuck_retries
+        self.stuck.reset()
+        period = 1.0 / cfg.rate_hz
+        while True:
+            await self._until_commanding()
+            if v.position_age_s() > 1.0:
+                await asyncio.sleep(period)
+                continue
+            cur = v.position_ne()
+            d = float(np.hypot(*(goal - cur)))
+            if d <= cfg.acceptance_m:
+                return
+            self.stuck.observe(d)
+            step = await asyncio.to_thread(planner.step, cur, previous, self.rng)
+            self.result.plan_times_s.append(step.time_s)
+            self.result.cycles += 1
+            self._last_plan_s = step.time_s
+            ok = step.feasible and not np.array_equal(step.next_ne, cur) and self.step_is_clear(cur, step.next_ne)
+            self.flog.write("cycle", leg=self._leg, pos_ne=cur, target_ne=step.next_ne if ok else None, goal_ne=goal,
+                            plan_ms=step.time_s * 1e3, feasible=bool(step.feasible), clear=ok, reason=step.reason,
+                            mode=v.state.mode)
+            if not ok:
+                self.stuck.infeasible_step()
+            else:
+                self.stuck.feasible(d)
+                if v.commanding:
+                    v.set_setpoint(step.next_ne, cfg.alt_m)
+                    self.result.targets_ne.append([float(x) for x in step.next_ne])
+                    previous = cur
+                    await self._wait_arrival(step.next_ne)
+            reason = self.stuck.stuck_reason()
+            if reason is not None:
+                retries_left = await self._stuck(reason, retries_left)
+                previous = None
+            elif not ok:
+                await asyncio.sleep(period)
+
+    async def _wait_arrival(self, target: np.ndarray) -> None:
+        v, cfg = self.vehicle, self.cfg
+        t0 = time.monotonic()
+        while v.commanding:
+            await asyncio.sleep(0.5 / cfg.rate_hz)
+            if float(np.hypot(*(target - v.position_ne()))) <= cfg.acceptance_m:
+                return
+            if time.monotonic() - t0 > cfg.stale_s:
+                self.flog.write("event", event="stale_target", target_ne=target)
+                return
+
+    async def _stuck(self, reason: str, retries_left: int) -> int:
+        v = self.vehicle
+        self.watch.armed = False
+        self._event("stuck", reason=reason, retries_left=retries_left)
+        log.warning("stuck: %s — holding", reason)
+        async with asyncio.timeout(15):
+            await v.hold()
+        if retries_left <= 0:
+            raise PlanningStuck(f"{reason}; the vehicle is holding ({v.dialect.hold_mode})")
+        await asyncio.sleep(self.cfg.failsafe.retry_wait_s)
+        v.set_setpoint(v.position_ne(), self.cfg.alt_m)
+        v.commanding = True
+        if v.dialect.is_px4:
+            await asyncio.sleep(1.1)
+        async with asyncio.timeout(15):
+            await v.set_mode(v.dialect.guided_mode)
+        self.watch.armed = True
+        self.stuck.reset()
+        self._event("retry")
+        return retries_left - 1
+
+    # ---------------------------------------------------------------- side tasks
+    async def _record(self) -> None:
+        v = self.vehicle
+        while True:
+            await asyncio.sleep(0.1)
+            try:
+                p = v.position_ne()
+            except FlightError:
+                continue
+            if not self._track or math.hypot(p[0] - self._track[-1][0], p[1] - self._track[-1][1]) > 0.05:
+                self._track.append((float(p[0]), float(p[1])))
+                self.flog.write("pos", pos_ne=p, alt_m=v.altitude_m(), mode=v.state.mode)
+
+    def status_text(self) -> str:
+        v = self.vehicle
+        try:
+            p = v.position_ne()
+        except FlightError:
+            p = np.array([math.nan, math.nan])
+        goal = self.legs[min(self._leg, len(self.legs) - 1)] if len(self.legs) else p
+        st = v.stream_stats()
+        recent = st.rate_hz
+        return (
+            f"{v.dialect.name} {v.state.mode or '?':>11} {'ARMED' if v.state.armed else 'disarmed'} | "
+            f"N {p[0]:7.1f} E {p[1]:7.1f} alt {v.altitude_m():5.1f} m | leg {self._leg + 1}/{len(self.legs)} "
+            f"to goal {float(np.hypot(*(goal - p))):6.1f} m | setpoints {recent:4.1f} Hz "
+            f"{'streaming' if v.commanding else 'paused'} | plan {self._last_plan_s * 1e3:5.1f} ms"
+        )
+
+    async def _status(self) -> None:
+        from rich.console import Console
+        from rich.live import Live
+
+        console = Console(stderr=True)
+        with Live(self.status_text(), console=console, refresh_per_second=4, transient=False) as live:
+            while True:
+                await asyncio.sleep(0.25)
+                live.update(self.status_text())
+
+
+def _first_flight_error(eg: BaseExceptionGroup) -> FlightError | None:
+    for e in eg.exceptions:
+        if isinstance(e, FlightError):
+            return e
+        if isinstance(e, BaseExceptionGroup):
+            found = _first_flight_error(e)
+            if found is not None:
+                return found
+    return None
