@@ -162,8 +162,11 @@ def centroid_frame(doc: GeoDoc) -> LocalFrame | None:
     lats: list[float] = []
     lons: list[float] = []
     for z in doc.zones:
-        lats.extend(np.asarray(z.lat, dtype=float).tolist())
-        lons.extend(np.asarray(z.lon, dtype=float).tolist())
+        la, lo = np.asarray(z.lat, dtype=float), np.asarray(z.lon, dtype=float)
+        if len(la) > 1 and la[0] == la[-1] and lo[0] == lo[-1]:
+            la, lo = la[:-1], lo[:-1]  # a closing vertex would weigh the first corner twice
+        lats.extend(la.tolist())
+        lons.extend(lo.tolist())
     for p in [doc.start, doc.goal, *doc.waypoints]:
         if p is not None:
             lats.append(p[0])
