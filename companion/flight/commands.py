@@ -1,0 +1,282 @@
+"""The flight commands as plain functions the typer CLI wraps 1:1: ``fly_command``,
+``demo_command`` (in :mod:`companion.flight.demo`) and ``plot_command``. Each returns the exit code.
+
+``fly_async`` is the async core of ``beeline fly``: open the link, wait for the vehicle, choose
+the local origin (EKF origin from GPS_GLOBAL_ORIGIN, else HOME_POSITION — logged), get the
+fences (file or the vehicle's fence download) and the legs (a goal, a mission file or the
+vehicle's mission), and fly them with :class:`MissionRunner`.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import sys
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+from companion.errors import BeelineError
+from companion.flight import transfer
+from companion.flight.errors import EXIT_BAD_INPUT, EXIT_INTERRUPTED, FlightError
+from companion.flight.failsafes import FailsafeConfig
+from companion.flight.flightlog import FlightLog, plot_log
+from companion.flight.mission import MissionConfig, MissionResult, MissionRunner
+from companion.flight.vehicle import Vehicle
+from companion.geo.fences import FenceSet
+from companion.mavlink.errors import LinkError
+from companion.mavlink.link import LinkConfig, open_link, signing_key_from_text
+from companion.planning.config import PlannerConfig
+
+log = logging.getLogger(__name__)
+
+#: Mission commands flown as waypoints when a mission is downloaded from the vehicle.
+NAV_WAYPOINT_COMMANDS = frozenset({mav2.MAV_CMD_NAV_WAYPOINT, mav2.MAV_CMD_NAV_SPLINE_WAYPOINT,
+                                   mav2.MAV_CMD_NAV_LOITER_UNLIM, mav2.MAV_CMD_NAV_LOITER_TIME,
+                                   mav2.MAV_CMD_NAV_LOITER_TURNS})
+
+
+@dataclass(frozen=True)
+class FlyOptions:
+    """Everything ``beeline fly`` takes (see ``docs/usage.md``)."""
+
+    connect: str
+    fences: str | None = None
+    fences_from_vehicle: bool = False
+    goal: tuple[float, float] | None = None          # lat, lon (deg)
+    goal_ne: tuple[float, float] | None = None       # north, east (m) in the vehicle's local frame
+    mission: str | None = None
+    mission_from_vehicle: bool = False
+    mission_cfg: MissionConfig = field(default_factory=MissionConfig)
+    log_path: str | None = None
+    signing_key: bytes | None = None
+    setpoint_frame: str = "auto"
+    sysid: int | None = None
+    ready_timeout_s: float = 20.0
+    upload_fences: bool = False
+
+
+def parse_pair(text: str | None, what: str) -> tuple[float, float] | None:
+    """"a,b" → (a, b); raises BeelineError naming the option."""
+    if text is None:
+        return None
+    parts = str(text).replace(" ", "").split(",")
+    try:
+        a, b = (float(p) for p in parts)
+    except ValueError:
+        raise BeelineError(f"{what}: expected two numbers 'A,B', got {text!r}") from None
+    if not (math.isfinite(a) and math.isfinite(b)):
+        raise BeelineError(f"{what}: numbers must be finite, got {text!r}")
+    return a, b
+
+
+def _legs_from_items(items: list[transfer.MissionItem], vehicle: Vehicle) -> np.ndarray:
+    pts = []
+    for it in items:
+        if vehicle.dialect.name == "ardupilot" and it.seq == 0:
+            continue  # ArduPilot keeps home as mission item 0
+        if it.command in NAV_WAYPOINT_COMMANDS and (it.lat_e7 or it.lon_e7):
+            pts.append((it.lat_e7 / 1e7, it.lon_e7 / 1e7))
+    if not pts:
+        raise BeelineError("the vehicle's mission has no waypoints (NAV_WAYPOINT items with a position)")
+    lat, lon = np.array(pts).T
+    return vehicle.frame.to_local(lat, lon)
+
+
+async def _fences(opts: FlyOptions, vehicle: Vehicle, preloaded: FenceSet | None) -> FenceSet:
+    from companion.geo.formats import FenceItem, fence_items, fences_from_items, load_fences
+
+    frame = vehicle.frame
+    if preloaded is not None:
+        fences = preloaded.with_frame(frame) if preloaded.frame is not None else preloaded.with_frame(frame)
+    elif opts.fences_from_vehicle:
+        items = await vehicle.download(transfer.FENCE)
+        fences = fences_from_items(
+            [FenceItem(it.command, it.param1, it.param2, it.param3, it.param4, it.lat_e7, it.lon_e7, it.alt_m, it.frame)
+             for it in items], frame)
+        log.info("fences downloaded from the vehicle: %d items, %d zones", len(items), len(fences.zones))
+    elif opts.fences is not None:
+        fences = load_fences(opts.fences, frame)
+        if fences.frame is not None and fences.frame != frame:
+            fences = fences.with_frame(frame)
+    else:
+        fences = FenceSet(frame=frame, source="none")
+    if opts.upload_fences and not opts.fences_from_vehicle and fences.zones:
+        items = [transfer.MissionItem(seq=i, frame=fi.frame, command=fi.command, param1=fi.param1, param2=fi.param2,
+                                      lat_e7=fi.lat_e7, lon_e7=fi.lon_e7, alt_m=fi.alt_m, current=int(i == 0),
+                                      autocontinue=0, mission_type=transfer.FENCE)
+                 for i, fi in enumerate(fence_items(fences))]
+        await vehicle.upload(items, transfer.FENCE)
+    return fences
+
+
+async def _legs(opts: FlyOptions, vehicle: Vehicle, fences: FenceSet) -> np.ndarray:
+    from companion.geo.formats import load_mission
+
+    frame = vehicle.frame
+    if opts.goal_ne is not None:
+        return np.array([opts.goal_ne], dtype=float)
+    if opts.goal is not None:
+        return frame.to_local(np.array([opts.goal[0]]), np.array([opts.goal[1]]))
+    if opts.mission is not None:
+        m = load_mission(opts.mission, frame)
+        if m.frame is not None and m.frame != frame:
+            m = m.with_frame(frame)
+        return m.waypoints_ne
+    if opts.mission_from_vehicle:
+        return _legs_from_items(await vehicle.download(transfer.MISSION), vehicle)
+    if fences.goal_ne is not None:
+        return fences.goal_ne[None]
+    raise BeelineError("no goal: give --goal LAT,LON, --goal-ne N,E, --mission FILE or --mission-from-vehicle")
+
+
+async def fly_async(opts: FlyOptions, fences: FenceSet | None = None, on_ready: Callable[[Vehicle], None] | None = None) -> MissionResult:
+    """Fly once; returns the result (``exit_code`` inside). Bad input raises BeelineError."""
+    link_cfg = LinkConfig(url=opts.connect, signing_key=opts.signing_key, source_system=opts.sysid)
+    with FlightLog(opts.log_path) as flog:
+        async with open_link(link_cfg) as link:
+            vehicle = Vehicle(link, setpoint_frame=opts.setpoint_frame)  # type: ignore[arg-type]
+            try:
+                try:
+                    await vehicle.wait_ready(opts.ready_timeout_s, rate_hz=max(opts.mission_cfg.rate_hz, 10.0))
+                except FlightError as err:
+                    r = MissionResult(reason=str(err), exit_code=err.exit_code, error=err)
+                    flog.write("end", reached=False, reason=str(err), exit_code=err.exit_code)
+                    return r
+                flog.write("event", event="origin", source=vehicle.origin_source,
+                           origin=[vehicle.frame.lat_deg, vehicle.frame.lon_deg, vehicle.frame.alt_m],
+                           home=vehicle.state.home, ekf_origin=vehicle.state.ekf_origin,
+                           setpoint_frame=vehicle.setpoint_frame)
+                try:
+                    fs = await _fences(opts, vehicle, fences)
+                    legs = await _legs(opts, vehicle, fs)
+                except FlightError as err:
+                    return MissionResult(reason=str(err), exit_code=err.exit_code, error=err)
+                if on_ready:
+                    on_ready(vehicle)
+                runner = MissionRunner(vehicle, fs, legs, opts.mission_cfg, flog)
+                return await runner.run()
+            finally:
+                vehicle.close()
+
+
+# ---------------------------------------------------------------------------- CLI-facing functions
+def planner_config(profile: str = "safe", bees: int = 40, iters: int = 8, max_steps: int = 200, region: float = 10.0,
+                   weights: str | tuple[float, float, float] = (1.0, 0.2, 0.03), distance: str = "ray",
+                   margin: float = 2.0, limit: int | None = None) -> PlannerConfig:
+    if isinstance(weights, str):
+        try:
+            weights = tuple(float(w) for w in weights.split(","))  # type: ignore[assignment]
+        except ValueError:
+            raise BeelineError(f"--weights: expected 'w1,w2,w3', got {weights!r}") from None
+    return PlannerConfig(bees=bees, iters=iters, max_steps=max_steps, region_m=region, weights=tuple(weights),  # type: ignore[arg-type]
+                         distance=distance, margin_m=margin, profile=profile, limit=limit)  # type: ignore[arg-type]
+
+
+def print_summary(result: MissionResult, extra: dict | None = None, file=None) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console(file=file or sys.stdout)
+    t = Table(title="Beeline flight", show_header=False)
+    for k, v in {**result.summary(), **(extra or {})}.items():
+        t.add_row(k, str(v))
+    console.print(t)
+
+
+def _run(coro_factory) -> tuple[int, MissionResult | None]:
+    try:
+        result = asyncio.run(coro_factory())
+    except KeyboardInterrupt:
+        print("interrupted: the vehicle was told to hold", file=sys.stderr)
+        return EXIT_INTERRUPTED, None
+    except (LinkError, BeelineError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        code = getattr(exc, "exit_code", EXIT_BAD_INPUT)
+        return code, None
+    return result.exit_code, result
+
+
+def fly_command(
+    connect: str,
+    fences: str | None = None,
+    fences_from_vehicle: bool = False,
+    goal: str | None = None,
+    goal_ne: str | None = None,
+    mission: str | None = None,
+    mission_from_vehicle: bool = False,
+    alt: float = 10.0,
+    then: str = "land",
+    profile: str = "safe",
+    bees: int = 40,
+    iters: int = 8,
+    max_steps: int = 200,
+    region: float = 10.0,
+    weights: str = "1.0,0.2,0.03",
+    distance: str = "ray",
+    margin: float = 2.0,
+    seed: int = 0,
+    log: str | None = None,
+    signing_key: str | None = None,
+    quiet: bool = False,
+    rate: float = 10.0,
+    acceptance: float = 1.0,
+    on_link_loss: str = "resume",
+    link_loss_timeout: float = 3.0,
+    setpoint_frame: str = "auto",
+    sysid: int | None = None,
+    upload_fences: bool = False,
+    stuck_retries: int = 0,
+) -> int:
+    """``beeline fly``: returns the exit code (0 = every leg reached)."""
+    try:
+        given = [x for x in (goal, goal_ne, mission) if x is not None] + ([1] if mission_from_vehicle else [])
+        if len(given) > 1:
+            raise BeelineError("give only one of --goal, --goal-ne, --mission, --mission-from-vehicle")
+        if fences is not None and fences_from_vehicle:
+            raise BeelineError("give --fences FILE or --fences-from-vehicle, not both")
+        if setpoint_frame not in ("auto", "local", "global"):
+            raise BeelineError(f"--setpoint-frame must be auto, local or global, got {setpoint_frame!r}")
+        pcfg = planner_config(profile, bees, iters, max_steps, region, weights, distance, margin)
+        mcfg = MissionConfig(
+            alt_m=alt, rate_hz=rate, acceptance_m=acceptance, then=then, margin_m=margin, planner=pcfg, seed=seed,  # type: ignore[arg-type]
+            failsafe=FailsafeConfig(link_loss_s=link_loss_timeout, on_link_loss=on_link_loss, stuck_retries=stuck_retries),  # type: ignore[arg-type]
+            status=not quiet,
+        )
+        opts = FlyOptions(
+            connect=connect, fences=fences, fences_from_vehicle=fences_from_vehicle,
+            goal=parse_pair(goal, "--goal"), goal_ne=parse_pair(goal_ne, "--goal-ne"), mission=mission,
+            mission_from_vehicle=mission_from_vehicle, mission_cfg=mcfg, log_path=log,
+            signing_key=None if signing_key is None else signing_key_from_text(signing_key),
+            setpoint_frame=setpoint_frame, sysid=sysid, upload_fences=upload_fences,
+        )
+    except (BeelineError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    code, result = _run(lambda: fly_async(opts))
+    if result is not None:
+        if result.error is not None:
+            print(f"error: {result.reason}", file=sys.stderr)
+        print_summary(result)
+    return code
+
+
+def plot_command(log: str, out: str | None = None) -> int:
+    """``beeline plot LOG.jsonl [--out PNG]``."""
+    try:
+        path = plot_log(log, out)
+    except (OSError, ValueError, KeyError) as exc:
+        print(f"error: {log}: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    print(f"wrote {path}")
+    return 0
+
+
+def demo_command(**options) -> int:
+    """``beeline demo``; see :func:`companion.flight.demo.demo_command`."""
+    from companion.flight.demo import demo_command as _demo
+
+    return _demo(**options)
