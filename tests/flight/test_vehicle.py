@@ -1,0 +1,122 @@
+"""Vehicle facade and mission protocol against a scripted autopilot (tests/flight/fakes.py)."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+from companion.flight import transfer
+from companion.flight.dialects import ARDUPILOT, PX4, dialect_for_autopilot
+from companion.flight.errors import CommandRejected, CommandTimeout, NotReady
+from companion.flight.failsafes import FailsafeConfig, StuckDetector
+from companion.flight.vehicle import Vehicle
+from companion.mavlink.link import LinkConfig, open_link
+
+from .fakes import start_fake
+
+pytestmark = pytest.mark.timeout(30)
+
+
+@contextlib.asynccontextmanager
+async def connected(**kw):
+    fake, transport, task = await start_fake(**kw)
+    try:
+        async with open_link(LinkConfig(url=f"udpout:127.0.0.1:{fake.port}")) as link:
+            v = Vehicle(link, command_timeout_s=0.2, command_retries=2)
+            try:
+                yield fake, v
+            finally:
+                v.close()
+    finally:
+        task.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await task
+        transport.close()
+
+
+def test_dialect_modes():
+    assert dialect_for_autopilot(mav2.MAV_AUTOPILOT_PX4) is PX4
+    assert PX4.decode_mode(6 << 16) == "OFFBOARD"
+    assert PX4.decode_mode(4 << 16 | 3 << 24) == "AUTO.LOITER"
+    assert PX4.set_mode_params("OFFBOARD") == (1.0, 6.0, 0.0)
+    assert ARDUPILOT.decode_mode(4) == "GUIDED"
+    assert ARDUPILOT.set_mode_params("LOITER")[1] == 5.0
+
+
+async def test_wait_ready_uses_home_origin_and_global_setpoints():
+    async with connected() as (fake, v):
+        await v.wait_ready(5, origin_wait_s=0.2)
+        assert v.origin_source == "HOME_POSITION"
+        assert v.setpoint_frame == "global"
+        assert np.allclose(v.position_ne(), [0, 0], atol=0.01)
+        intervals = [c for c in fake.commands if c.command == mav2.MAV_CMD_SET_MESSAGE_INTERVAL]
+        assert {int(c.param1) for c in intervals} >= {mav2.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mav2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT}
+
+
+async def test_refused_arm_reports_result_and_statustext():
+    async with connected() as (fake, v):
+        await v.wait_ready(5, origin_wait_s=0.1)
+        fake.results[mav2.MAV_CMD_COMPONENT_ARM_DISARM] = mav2.MAV_RESULT_DENIED
+        fake.statustext[mav2.MAV_CMD_COMPONENT_ARM_DISARM] = "PreArm: Throttle below failsafe"
+        with pytest.raises(CommandRejected) as ei:
+            await v.arm()
+        e = ei.value
+        assert e.result == mav2.MAV_RESULT_DENIED and e.result_name == "MAV_RESULT_DENIED"
+        assert "PreArm" in e.statustext and "COMPONENT_ARM_DISARM" in str(e)
+
+
+async def test_unanswered_command_is_retried_then_times_out():
+    async with connected() as (fake, v):
+        await v.wait_ready(5, origin_wait_s=0.1)
+        fake.results[mav2.MAV_CMD_NAV_TAKEOFF] = None
+        with pytest.raises(CommandTimeout):
+            await v.command(mav2.MAV_CMD_NAV_TAKEOFF, p7=5)
+        sent = [c for c in fake.commands if c.command == mav2.MAV_CMD_NAV_TAKEOFF]
+        assert [c.confirmation for c in sent] == [0, 1, 2]
+
+
+async def test_set_mode_waits_for_heartbeat():
+    async with connected() as (fake, v):
+        await v.wait_ready(5, origin_wait_s=0.1)
+        await v.set_mode("GUIDED")
+        assert v.state.mode == "GUIDED"
+
+
+async def test_no_vehicle_is_not_ready():
+    async with open_link(LinkConfig(url="udpin:127.0.0.1:0")) as link:
+        v = Vehicle(link)
+        with pytest.raises(NotReady):
+            await v.wait_ready(0.3)
+
+
+async def test_mission_download_with_a_lost_request_and_upload():
+    async with connected(drop_first_requests=1) as (fake, v):
+        await v.wait_ready(5, origin_wait_s=0.1)
+        items = [transfer.MissionItem(seq=i, frame=0, command=5002, param1=4, lat_e7=473977420 + i * 100,
+                                      lon_e7=85455940, mission_type=transfer.FENCE) for i in range(4)]
+        fake.mission[transfer.FENCE] = items
+        got = await transfer.download(v.link, v.target, transfer.FENCE, timeout_s=0.2)
+        assert [g.lat_e7 for g in got] == [i.lat_e7 for i in items]
+        await v.upload(items[:3], transfer.MISSION)
+        assert [m.seq for m in fake.uploaded[transfer.MISSION]] == [0, 1, 2]
+
+
+def test_stuck_detector():
+    t = [0.0]
+    d = StuckDetector(FailsafeConfig(stuck_s=10, progress_m=1, infeasible_limit=3), clock=lambda: t[0])
+    d.feasible(100)
+    t[0] = 5
+    d.feasible(98)
+    t[0] = 14
+    assert d.stuck_reason() is None
+    d.observe(97.5)
+    t[0] = 16
+    assert "no progress" in d.stuck_reason()
+    d.reset()
+    for _ in range(3):
+        d.infeasible_step()
+    assert "no feasible step" in d.stuck_reason()
