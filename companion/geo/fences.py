@@ -81,7 +81,7 @@ class Zone:
         Checks: known role and kind; finite coordinates; circle: one centre and a finite
         radius > 0; polygon: >= 3 distinct vertices, not all on one line (zero area), and a
         simple ring (shapely ``is_valid``: no self-intersection). Rotated rectangles and
-        non-convex polygons are fine. Self-intersection reasons end with shapely's location
+        non-convex polygons are fine. Coordinates are metres. Self-intersection reasons end with shapely's location
         ``[north east]`` in metres.
         """
         if self.role not in ("exclusion", "inclusion"):
@@ -104,8 +104,9 @@ class Zone:
 
         scale = max(float(np.ptp(v[:, 0])), float(np.ptp(v[:, 1])), 1e-9)
         centred = v - v.mean(axis=0)
-        if np.linalg.svd(centred, compute_uv=False)[-1] <= 1e-9 * scale * math.sqrt(len(v)):
-            return "degenerate polygon: zero area (all vertices lie on one line)"
+        # RMS distance of the vertices from their best-fit line: under 1 mm is no area at all
+        if np.linalg.svd(centred, compute_uv=False)[-1] / math.sqrt(len(v)) <= 1e-3:
+            return "degenerate polygon: zero area (all vertices lie on one line, within 1 mm)"
         poly = shapely.Polygon(v)
         if not poly.is_valid:
             return f"self-intersecting polygon ({shapely.is_valid_reason(poly)})"

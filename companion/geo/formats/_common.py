@@ -202,7 +202,7 @@ def _geodetic_reason(reason: str, frame: LocalFrame) -> str:
     m = _LOCATION.search(reason)
     if not m:
         return reason
-    lat, lon = frame.to_geodetic(np.array([[float(m.group(1)), float(m.group(2))]]))
+    lat, lon = surface_latlon(frame, np.array([[float(m.group(1)), float(m.group(2))]]))
     return reason[: m.start()] + f" near lat {float(lat[0]):.7f}, lon {float(lon[0]):.7f}" + reason[m.end() :]
 
 
@@ -263,9 +263,24 @@ def require_frame(fences: FenceSet, path: str) -> LocalFrame:
     return fences.frame
 
 
+def surface_latlon(frame: LocalFrame, ne: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Local (K, 2) ``[north_m, east_m]`` -> (lat (K,), lon (K,)) of the points at the origin's
+    altitude: the exact inverse of ``frame.to_local``. (``to_geodetic`` with down = 0 puts them
+    on the tangent plane, which rises above the ellipsoid: ~1 m off in lat/lon at 45 km.) Two
+    fixed-point steps on the down component reach micrometres at 100 km."""
+    import pymap3d
+
+    ne = np.asarray(ne, dtype=float).reshape(-1, 2)
+    lat, lon = frame.to_geodetic(ne)
+    for _ in range(2):
+        _, _, down = pymap3d.geodetic2ned(lat, lon, frame.alt_m, frame.lat_deg, frame.lon_deg, frame.alt_m)
+        lat, lon = frame.to_geodetic(ne, down_m=np.asarray(down, dtype=float))
+    return np.asarray(lat, dtype=float).reshape(-1), np.asarray(lon, dtype=float).reshape(-1)
+
+
 def zone_latlon(zone: Zone, frame: LocalFrame) -> tuple[np.ndarray, np.ndarray]:
     """A zone's vertices (or circle centre) in degrees, (K,) each."""
-    return frame.to_geodetic(zone.vertices_ne)
+    return surface_latlon(frame, zone.vertices_ne)
 
 
 def signed_area(x: np.ndarray, y: np.ndarray) -> float:

@@ -30,6 +30,7 @@ from companion.geo.formats._common import (
     GeoZone,
     check_latlon,
     log,
+    surface_latlon,
     number,
     origin_from,
     require_frame,
@@ -267,11 +268,11 @@ def dump_geojson(path: str, fences: FenceSet | None, frame: LocalFrame,
             feats.append({"type": "Feature", "properties": props, "geometry": {"type": "Polygon", "coordinates": [ring]}})
         for role, p in (("start", fences.start_ne), ("goal", fences.goal_ne)):
             if p is not None:
-                lat, lon = ff.to_geodetic(np.asarray(p).reshape(1, 2))
+                lat, lon = surface_latlon(ff, np.asarray(p).reshape(1, 2))
                 feats.append({"type": "Feature", "properties": {"role": role},
                               "geometry": {"type": "Point", "coordinates": _ll(lat[0], lon[0])}})
         if path_ne is None and len(fences.waypoints_ne):
-            lat, lon = ff.to_geodetic(fences.waypoints_ne)
+            lat, lon = surface_latlon(ff, fences.waypoints_ne)
             alts = fences.altitudes_m if len(fences.altitudes_m) == len(lat) else [None] * len(lat)
             for k, (a, o, h) in enumerate(zip(lat, lon, alts)):
                 feats.append({"type": "Feature", "properties": {"role": "waypoint", "order": k},
@@ -282,7 +283,7 @@ def dump_geojson(path: str, fences: FenceSet | None, frame: LocalFrame,
     if path_ne is not None:
         if path_alt_m is None or not math.isfinite(path_alt_m):
             raise FenceFileError(path, f"mission altitude must be finite, got {path_alt_m!r}")
-        lat, lon = frame.to_geodetic(np.asarray(path_ne, dtype=float).reshape(-1, 2))
+        lat, lon = surface_latlon(frame, np.asarray(path_ne, dtype=float).reshape(-1, 2))
         feats.append({"type": "Feature", "properties": {"role": "mission", "alt_m": float(path_alt_m)},
                       "geometry": {"type": "LineString", "coordinates": [_ll(a, o, path_alt_m) for a, o in zip(lat, lon)]}})
     out: dict = {"type": "FeatureCollection", "origin": [frame.lat_deg, frame.lon_deg, frame.alt_m]}

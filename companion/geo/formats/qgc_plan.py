@@ -32,6 +32,7 @@ from companion.geo.formats._common import (
     GeoZone,
     check_latlon,
     log,
+    surface_latlon,
     number,
     origin_from,
     require_frame,
@@ -201,7 +202,7 @@ def dump_plan(path: str, frame: LocalFrame, waypoints_ne: np.ndarray | None, alt
         alts = list(alts_m or [])
         if len(alts) != len(wp) or not all(math.isfinite(a) for a in alts):
             raise FenceFileError(path, f"need one finite altitude per waypoint, got {alts!r}")
-        lat, lon = frame.to_geodetic(wp)
+        lat, lon = surface_latlon(frame, wp)
         items.append(_item(1, NAV_TAKEOFF, frame.lat_deg, frame.lon_deg, float(alts[0])))
         items.extend(_item(k, NAV_WAYPOINT, float(a), float(o), float(h))
                      for k, (a, o, h) in enumerate(zip(lat, lon, alts), start=2))

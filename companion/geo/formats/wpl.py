@@ -38,6 +38,7 @@ from companion.geo.formats._common import (
     GeoDoc,
     check_latlon,
     log,
+    surface_latlon,
     text_number,
     to_fenceset,
 )
@@ -189,7 +190,7 @@ def dump_wpl_fences(fences: FenceSet, path: str) -> str:
 def dump_wpl_mission(path: str, waypoints_ne: np.ndarray, frame: LocalFrame, alt_m: float) -> str:
     """A QGC WPL 110 mission: home row 0 (frame 0, AMSL), a take-off row (here, to ``alt_m``),
     then one NAV_WAYPOINT per point, frame 3 (relative to home)."""
-    lat, lon = frame.to_geodetic(np.asarray(waypoints_ne, dtype=float).reshape(-1, 2))
+    lat, lon = surface_latlon(frame, np.asarray(waypoints_ne, dtype=float).reshape(-1, 2))
     lines = ["QGC WPL 110", _row(0, 1, 0, NAV_WAYPOINT, (0, 0, 0, 0), frame.lat_deg, frame.lon_deg, frame.alt_m),
              _row(1, 0, 3, 22, (0, 0, 0, 0), 0.0, 0.0, alt_m)]
     for k, (a, o) in enumerate(zip(lat, lon), start=2):
