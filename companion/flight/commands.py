@@ -135,7 +135,9 @@ async def _legs(opts: FlyOptions, vehicle: Vehicle, fences: FenceSet) -> np.ndar
 
 async def fly_async(opts: FlyOptions, fences: FenceSet | None = None, on_ready: Callable[[Vehicle], None] | None = None) -> MissionResult:
     """Fly once; returns the result (``exit_code`` inside). Bad input raises BeelineError."""
-    link_cfg = LinkConfig(url=opts.connect, signing_key=opts.signing_key, source_system=opts.sysid)
+    scale = opts.mission_cfg.time_scale
+    link_cfg = LinkConfig(url=opts.connect, signing_key=opts.signing_key, source_system=opts.sysid,
+                          heartbeat_hz=min(1.0 * scale, 20.0))
     with FlightLog(opts.log_path) as flog:
         async with open_link(link_cfg) as link:
             vehicle = Vehicle(link, setpoint_frame=opts.setpoint_frame)  # type: ignore[arg-type]

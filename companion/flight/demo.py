@@ -101,7 +101,7 @@ async def run_demo(map_path: str | Path = "geofences/map1.json", dialect: str = 
     glat, glon = anchor.to_geodetic(goal[None])
     if mission_cfg is None:
         mission_cfg = MissionConfig(alt_m=alt_m, planner=planner_config(), seed=seed, status=status,
-                                    failsafe=FailsafeConfig())
+                                    failsafe=FailsafeConfig(), time_scale=speedup)
     with tempfile.TemporaryDirectory(prefix="beeline-demo-") as tmpd:
         tmp = Path(tmpd)
         vfences = _vehicle_fence_file(tmp, fs, anchor, scenario)

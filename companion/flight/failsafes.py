@@ -116,12 +116,15 @@ class TakeoverWatch:
             log.warning("vehicle left %s (now %s): stopped commanding", v.dialect.guided_mode, mode)
 
 
-async def guard(vehicle, watch: TakeoverWatch, cfg: FailsafeConfig, on_event=None, poll_s: float = 0.02) -> None:
+async def guard(vehicle, watch: TakeoverWatch, cfg: FailsafeConfig, on_event=None, poll_s: float = 0.02,
+                time_scale: float = 1.0) -> None:
     """The failsafe task: raises :class:`ModeChangedByPilot` or :class:`LinkLost`; runs until cancelled.
 
     ``on_event(name, **fields)`` is told about ``link_lost``, ``link_back``, ``offboard_reengaged``.
     """
     emit = on_event or (lambda *_a, **_k: None)
+    loss_s = cfg.link_loss_s / time_scale
+    poll_s = min(poll_s, loss_s / 10)
     lost_since: float | None = None
     while True:
         await asyncio.sleep(poll_s)
@@ -129,19 +132,19 @@ async def guard(vehicle, watch: TakeoverWatch, cfg: FailsafeConfig, on_event=Non
             raise ModeChangedByPilot(watch.mode_seen, vehicle.dialect.guided_mode)
         age = vehicle.heartbeat_age_s()
         if lost_since is None:
-            if age > cfg.link_loss_s:
+            if age > loss_s:
                 lost_since = time.monotonic()
                 watch.link_lost = True
                 vehicle.commanding = False
                 log.warning("vehicle heartbeat lost for %.1f s: stopped commanding", age)
                 emit("link_lost", heartbeat_age_s=age)
             continue
-        if age > cfg.link_loss_s:
+        if age > loss_s:
             if time.monotonic() - lost_since > cfg.link_return_s:
                 raise LinkLost(f"vehicle heartbeat lost and not back within {cfg.link_return_s:g} s")
             continue
         # heartbeats are back
-        outage = time.monotonic() - lost_since
+        outage = (time.monotonic() - lost_since) * time_scale
         mode = vehicle.state.mode
         log.warning("vehicle heartbeat back after %.1f s (mode %s)", outage, mode)
         emit("link_back", outage_s=outage, mode=mode, action=cfg.on_link_loss)
@@ -163,7 +166,7 @@ async def guard(vehicle, watch: TakeoverWatch, cfg: FailsafeConfig, on_event=Non
             # PX4's offboard-loss failsafe fired during the outage: re-engage from where it is now.
             vehicle.set_setpoint(vehicle.position_ne())
             vehicle.commanding = True
-            await asyncio.sleep(1.1)
+            await asyncio.sleep(1.1 / time_scale)
             async with asyncio.timeout(15):
                 await vehicle.set_mode(vehicle.dialect.guided_mode)
             watch.link_lost = False

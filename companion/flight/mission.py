@@ -55,6 +55,10 @@ class MissionConfig:
     status: bool = False
     takeoff_timeout_s: float = 60.0
     land_timeout_s: float = 120.0
+    #: Vehicle seconds per wall second (the mock vehicle's --speedup; 1 for a real vehicle). The
+    #: rate, stale/stuck/link-loss times are in vehicle time and divided by it on the wall clock,
+    #: so PX4's 1 s offboard-loss timer and a 3 s outage mean the same at any speedup.
+    time_scale: float = 1.0
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.alt_m) and self.alt_m > 0):
@@ -63,6 +67,8 @@ class MissionConfig:
             raise ValueError(f"setpoint rate must be > 2 Hz (PX4 leaves OFFBOARD below it), got {self.rate_hz!r}")
         if not (math.isfinite(self.acceptance_m) and self.acceptance_m > 0):
             raise ValueError(f"acceptance radius must be > 0 m, got {self.acceptance_m!r}")
+        if not (math.isfinite(self.time_scale) and self.time_scale > 0):
+            raise ValueError(f"time scale must be > 0, got {self.time_scale!r}")
         if self.then not in ("land", "rtl", "hold"):
             raise ValueError(f"--then must be land, rtl or hold, got {self.then!r}")
 
@@ -117,7 +123,8 @@ class MissionRunner:
         self.bounds = fences.bounds
         self.rng = np.random.default_rng(cfg.seed)
         self.result = MissionResult(legs=len(self.legs), dialect=vehicle.dialect.name, origin_source=vehicle.origin_source)
-        self.stuck = StuckDetector(cfg.failsafe)
+        self.stuck = StuckDetector(cfg.failsafe, clock=lambda: time.monotonic() * cfg.time_scale)
+        vehicle.time_scale = cfg.time_scale
         self.watch = TakeoverWatch(vehicle)
         self._track: list[tuple[float, float]] = []
         self._leg = 0
@@ -157,8 +164,9 @@ class MissionRunner:
         try:
             async with asyncio.TaskGroup() as tg:
                 tasks = [
-                    tg.create_task(v.stream_setpoints(self.cfg.rate_hz), name="setpoint-streamer"),
-                    tg.create_task(guard(v, self.watch, self.cfg.failsafe, on_event=self._event), name="failsafe-guard"),
+                    tg.create_task(v.stream_setpoints(self.cfg.rate_hz * self.cfg.time_scale), name="setpoint-streamer"),
+                    tg.create_task(guard(v, self.watch, self.cfg.failsafe, on_event=self._event, time_scale=self.cfg.time_scale),
+                                   name="failsafe-guard"),
                     tg.create_task(self._record(), name="track-recorder"),
                 ]
                 if self.cfg.status:
@@ -252,10 +260,10 @@ class MissionRunner:
         previous: np.ndarray | None = None
         retries_left = cfg.failsafe.stuck_retries
         self.stuck.reset()
-        period = 1.0 / cfg.rate_hz
+        period = 1.0 / (cfg.rate_hz * cfg.time_scale)
         while True:
             await self._until_commanding()
-            if v.position_age_s() > 1.0:
+            if v.position_age_s() > max(1.0 / cfg.time_scale, 0.2):
                 await asyncio.sleep(period)
                 continue
             cur = v.position_ne()
@@ -291,10 +299,10 @@ class MissionRunner:
         v, cfg = self.vehicle, self.cfg
         t0 = time.monotonic()
         while v.commanding:
-            await asyncio.sleep(0.5 / cfg.rate_hz)
+            await asyncio.sleep(0.5 / (cfg.rate_hz * cfg.time_scale))
             if float(np.hypot(*(target - v.position_ne()))) <= cfg.acceptance_m:
                 return
-            if time.monotonic() - t0 > cfg.stale_s:
+            if time.monotonic() - t0 > cfg.stale_s / cfg.time_scale:
                 self.flog.write("event", event="stale_target", target_ne=target)
                 return
 
@@ -307,11 +315,11 @@ class MissionRunner:
             await v.hold()
         if retries_left <= 0:
             raise PlanningStuck(f"{reason}; the vehicle is holding ({v.dialect.hold_mode})")
-        await asyncio.sleep(self.cfg.failsafe.retry_wait_s)
+        await asyncio.sleep(self.cfg.failsafe.retry_wait_s / self.cfg.time_scale)
         v.set_setpoint(v.position_ne(), self.cfg.alt_m)
         v.commanding = True
         if v.dialect.is_px4:
-            await asyncio.sleep(1.1)
+            await asyncio.sleep(1.1 / self.cfg.time_scale)
         async with asyncio.timeout(15):
             await v.set_mode(v.dialect.guided_mode)
         self.watch.armed = True
@@ -323,7 +331,7 @@ class MissionRunner:
     async def _record(self) -> None:
         v = self.vehicle
         while True:
-            await asyncio.sleep(0.1)
+            await asyncio.sleep(0.1 / self.cfg.time_scale)
             try:
                 p = v.position_ne()
             except FlightError:

@@ -113,6 +113,7 @@ class Vehicle:
         self.setpoints_sent = 0
         self._stream_started: float | None = None
         self._stream_first_send: float | None = None
+        self.time_scale = 1.0  # vehicle seconds per wall second (the mock's speedup)
         self._remove = link.add_listener(self._on_message)
 
     # ------------------------------------------------------------------ telemetry
@@ -394,7 +395,7 @@ class Vehicle:
         if self.dialect.is_px4:
             self.set_setpoint(here, alt_m)
             self.commanding = True
-            await asyncio.sleep(1.2)
+            await asyncio.sleep(1.2 / self.time_scale)
             if self.setpoints_sent == 0:
                 raise NotReady("PX4 takeoff needs the setpoint stream running")
             await self.arm()
