@@ -1,0 +1,149 @@
+"""Parameter store and the MAVLink parameter protocol encoding (ArduPilot casts ints, PX4 packs them bytewise).
+
+The store is ordered (param_index = insertion order); PARAM_VALUE encoding/decoding lives here so
+the vehicle only moves messages.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from dataclasses import dataclass
+
+MAV_PARAM_TYPE_INT8 = 2
+MAV_PARAM_TYPE_INT16 = 4
+MAV_PARAM_TYPE_INT32 = 6
+MAV_PARAM_TYPE_REAL32 = 9
+_INT_TYPES = {1, 2, 3, 4, 5, 6, 7, 8}
+
+# name: (default, MAV_PARAM_TYPE). Units follow the real autopilots (ArduPilot WPNAV_* in cm/s, RTL_ALT in cm).
+ARDUPILOT_DEFAULTS: dict[str, tuple[float, int]] = {
+    "SYSID_THISMAV": (1, MAV_PARAM_TYPE_INT16),
+    "SYSID_MYGCS": (255, MAV_PARAM_TYPE_INT16),
+    "WPNAV_SPEED": (500.0, MAV_PARAM_TYPE_REAL32),
+    "WPNAV_SPEED_UP": (250.0, MAV_PARAM_TYPE_REAL32),
+    "WPNAV_SPEED_DN": (150.0, MAV_PARAM_TYPE_REAL32),
+    "WPNAV_ACCEL": (250.0, MAV_PARAM_TYPE_REAL32),
+    "WPNAV_RADIUS": (200.0, MAV_PARAM_TYPE_REAL32),
+    "LAND_SPEED": (150, MAV_PARAM_TYPE_INT16),
+    "RTL_ALT": (1500, MAV_PARAM_TYPE_INT32),
+    "FENCE_ENABLE": (0, MAV_PARAM_TYPE_INT8),
+    "FENCE_ACTION": (1, MAV_PARAM_TYPE_INT8),
+    "FENCE_MARGIN": (2.0, MAV_PARAM_TYPE_REAL32),
+    "FENCE_TYPE": (7, MAV_PARAM_TYPE_INT8),
+    "GUID_TIMEOUT": (3.0, MAV_PARAM_TYPE_REAL32),
+    "FS_GCS_ENABLE": (0, MAV_PARAM_TYPE_INT8),
+    "FS_GCS_TIMEOUT": (5.0, MAV_PARAM_TYPE_REAL32),
+    "DISARM_DELAY": (10, MAV_PARAM_TYPE_INT8),
+    "ARMING_CHECK": (1, MAV_PARAM_TYPE_INT32),
+    "BATT_CAPACITY": (3300, MAV_PARAM_TYPE_INT32),
+}
+PX4_DEFAULTS: dict[str, tuple[float, int]] = {
+    "MAV_SYS_ID": (1, MAV_PARAM_TYPE_INT32),
+    "MIS_TAKEOFF_ALT": (2.5, MAV_PARAM_TYPE_REAL32),
+    "MPC_XY_VEL_MAX": (5.0, MAV_PARAM_TYPE_REAL32),
+    "MPC_XY_CRUISE": (5.0, MAV_PARAM_TYPE_REAL32),
+    "MPC_Z_VEL_MAX_UP": (2.5, MAV_PARAM_TYPE_REAL32),
+    "MPC_Z_VEL_MAX_DN": (1.5, MAV_PARAM_TYPE_REAL32),
+    "MPC_ACC_HOR": (2.5, MAV_PARAM_TYPE_REAL32),
+    "MPC_LAND_SPEED": (1.5, MAV_PARAM_TYPE_REAL32),
+    "COM_OF_LOSS_T": (1.0, MAV_PARAM_TYPE_REAL32),
+    "COM_OBL_RC_ACT": (0, MAV_PARAM_TYPE_INT32),
+    "COM_DL_LOSS_T": (10, MAV_PARAM_TYPE_INT32),
+    "NAV_DLL_ACT": (0, MAV_PARAM_TYPE_INT32),
+    "COM_DISARM_LAND": (2.0, MAV_PARAM_TYPE_REAL32),
+    "COM_DISARM_PRFLT": (10.0, MAV_PARAM_TYPE_REAL32),
+    "GF_ACTION": (2, MAV_PARAM_TYPE_INT32),
+    "RTL_RETURN_ALT": (30.0, MAV_PARAM_TYPE_REAL32),
+    "NAV_ACC_RAD": (2.0, MAV_PARAM_TYPE_REAL32),
+    "SYS_AUTOSTART": (4001, MAV_PARAM_TYPE_INT32),
+}
+
+
+def _f32(x: float) -> float:
+    return struct.unpack("<f", struct.pack("<f", x))[0]
+
+
+@dataclass(slots=True)
+class Param:
+    name: str
+    value: float
+    type: int
+
+    @property
+    def is_int(self) -> bool:
+        return self.type in _INT_TYPES
+
+
+class ParamStore:
+    """Ordered parameters with wire encoding for one dialect."""
+
+    def __init__(self, defaults: dict[str, tuple[float, int]], bytewise: bool, overrides: dict[str, float] | None = None):
+        self._bytewise = bytewise
+        self._params: dict[str, Param] = {}
+        for name, (value, ptype) in defaults.items():
+            self._params[name] = Param(name, float(value), ptype)
+        for name, value in (overrides or {}).items():
+            name = name.upper()
+            value = float(value)
+            if name in self._params:
+                p = self._params[name]
+                p.value = float(int(value)) if p.is_int else _f32(value)
+            else:
+                is_int = value.is_integer() and abs(value) < 2**31
+                self._params[name] = Param(name, value, MAV_PARAM_TYPE_INT32 if is_int else MAV_PARAM_TYPE_REAL32)
+        self._names = list(self._params)
+
+    def __len__(self) -> int:
+        return len(self._names)
+
+    def __contains__(self, name: str) -> bool:
+        return name in self._params
+
+    def get(self, name: str, default: float | None = None) -> float:
+        p = self._params.get(name)
+        if p is None:
+            if default is None:
+                raise KeyError(name)
+            return default
+        return p.value
+
+    def set(self, name: str, value: float) -> Param | None:
+        """Set by logical value (ints are truncated). Returns the parameter, None if unknown."""
+        p = self._params.get(name)
+        if p is None:
+            return None
+        if not math.isfinite(value):
+            return p
+        p.value = float(int(value)) if p.is_int else _f32(value)
+        return p
+
+    def by_index(self, index: int) -> Param | None:
+        if 0 <= index < len(self._names):
+            return self._params[self._names[index]]
+        return None
+
+    def by_name(self, name: str) -> Param | None:
+        return self._params.get(name)
+
+    def index_of(self, name: str) -> int:
+        return self._names.index(name)
+
+    def names(self) -> list[str]:
+        return list(self._names)
+
+    # --- wire encoding -----------------------------------------------------------------
+    def encode_value(self, p: Param) -> float:
+        """PARAM_VALUE.param_value for a parameter (bytewise for PX4 ints, a cast for ArduPilot)."""
+        if p.is_int and self._bytewise:
+            return struct.unpack("<f", struct.pack("<i", int(p.value)))[0]
+        return p.value
+
+    def decode_set(self, p: Param, wire_value: float, wire_type: int) -> float:
+        """Logical value of a PARAM_SET for parameter p."""
+        if self._bytewise and wire_type in _INT_TYPES:
+            try:
+                return float(struct.unpack("<i", struct.pack("<f", wire_value))[0])
+            except (OverflowError, struct.error):
+                return p.value
+        return wire_value
