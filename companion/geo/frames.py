@@ -41,10 +41,22 @@ class LocalFrame:
         n, e, _ = pymap3d.geodetic2ned(lat, lon, alt, self.lat_deg, self.lon_deg, self.alt_m)
         return np.stack([np.asarray(n, dtype=float).reshape(lat.shape), np.asarray(e, dtype=float).reshape(lat.shape)], axis=-1)
 
-    def to_geodetic(self, ne: np.ndarray, down_m: float | np.ndarray = 0.0) -> tuple[np.ndarray, np.ndarray]:
-        """Local (K, 2) ``[north_m, east_m]`` -> (lat_deg (K,), lon_deg (K,)) on the origin's altitude."""
+    def to_geodetic(self, ne: np.ndarray, down_m: float | np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Local (K, 2) ``[north_m, east_m]`` -> (lat_deg (K,), lon_deg (K,)).
+
+        With ``down_m`` None the points are taken at the origin's altitude, the exact inverse of
+        :meth:`to_local` (the tangent plane itself rises above the ellipsoid, ~1 m at 45 km, so
+        two fixed-point steps on the down component find the surface point)."""
         ne = np.asarray(ne, dtype=float)
-        lat, lon, _ = pymap3d.ned2geodetic(ne[..., 0], ne[..., 1], down_m, self.lat_deg, self.lon_deg, self.alt_m)
+        n, e = ne[..., 0], ne[..., 1]
+        o = (self.lat_deg, self.lon_deg, self.alt_m)
+        if down_m is not None:
+            lat, lon, _ = pymap3d.ned2geodetic(n, e, down_m, *o)
+            return np.asarray(lat, dtype=float), np.asarray(lon, dtype=float)
+        lat, lon, _ = pymap3d.ned2geodetic(n, e, 0.0, *o)
+        for _ in range(2):
+            _, _, down = pymap3d.geodetic2ned(lat, lon, self.alt_m, *o)
+            lat, lon, _ = pymap3d.ned2geodetic(n, e, down, *o)
         return np.asarray(lat, dtype=float), np.asarray(lon, dtype=float)
 
     def reproject(self, ne: np.ndarray, other: "LocalFrame") -> np.ndarray:

@@ -264,17 +264,9 @@ def require_frame(fences: FenceSet, path: str) -> LocalFrame:
 
 
 def surface_latlon(frame: LocalFrame, ne: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Local (K, 2) ``[north_m, east_m]`` -> (lat (K,), lon (K,)) of the points at the origin's
-    altitude: the exact inverse of ``frame.to_local``. (``to_geodetic`` with down = 0 puts them
-    on the tangent plane, which rises above the ellipsoid: ~1 m off in lat/lon at 45 km.) Two
-    fixed-point steps on the down component reach micrometres at 100 km."""
-    import pymap3d
-
-    ne = np.asarray(ne, dtype=float).reshape(-1, 2)
-    lat, lon = frame.to_geodetic(ne)
-    for _ in range(2):
-        _, _, down = pymap3d.geodetic2ned(lat, lon, frame.alt_m, frame.lat_deg, frame.lon_deg, frame.alt_m)
-        lat, lon = frame.to_geodetic(ne, down_m=np.asarray(down, dtype=float))
+    """Local (K, 2) ``[north_m, east_m]`` -> (lat (K,), lon (K,)) at the origin's altitude: the
+    exact inverse of ``frame.to_local`` (see :meth:`LocalFrame.to_geodetic`)."""
+    lat, lon = frame.to_geodetic(np.asarray(ne, dtype=float).reshape(-1, 2))
     return np.asarray(lat, dtype=float).reshape(-1), np.asarray(lon, dtype=float).reshape(-1)
 
 

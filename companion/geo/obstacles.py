@@ -1,0 +1,524 @@
+"""Vectorised obstacle queries in the local frame: the planner's constraint and sensing model.
+
+An :class:`ObstacleSet` holds the exclusion zones of a fence set as three flat arrays —
+axis-aligned rectangles (the paper's obstacles: exact and fastest), general simple polygons
+(rotated rectangles, convex or non-convex polygons, as a flat edge list) and circles — plus the
+inclusion zones (the operating area). A safety margin ``margin_m`` inflates every zone
+exactly (Minkowski sum with a disc): a point violates an inflated zone when it is inside the
+zone or closer than ``margin_m`` to it; inclusion zones shrink by the margin in the same way.
+
+Every query takes a batch of points shaped (N, 2) ``[north_m, east_m]`` and returns per-point
+or per-point-per-obstacle arrays, so one call covers the whole bee population. Obstacles are
+indexed rectangles first, then polygons, then circles.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from companion.errors import ConfigError
+from companion.geo.fences import FenceSet, Zone
+
+_EMPTY2 = np.zeros((0, 2))
+
+
+def _ccw(v: np.ndarray) -> np.ndarray:
+    area2 = float(np.sum(v[:, 0] * np.roll(v[:, 1], -1) - np.roll(v[:, 0], -1) * v[:, 1]))
+    return v if area2 > 0 else v[::-1].copy()
+
+
+@dataclass(frozen=True, eq=False)
+class _Polygons:
+    """Simple polygons as a flat edge list ``a -> b`` (E, 2) with ``owner`` (E,) in 0..P-1,
+    edges of one polygon contiguous; ``starts`` (P,) is the first edge of each polygon."""
+
+    a: np.ndarray = field(default_factory=lambda: _EMPTY2)
+    b: np.ndarray = field(default_factory=lambda: _EMPTY2)
+    owner: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.intp))
+    starts: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.intp))
+    bbox: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
+    rings: tuple[np.ndarray, ...] = ()
+
+    @classmethod
+    def from_rings(cls, rings: list[np.ndarray]) -> "_Polygons":
+        if not rings:
+            return cls()
+        rings = [_ccw(np.asarray(r, dtype=float)) for r in rings]
+        a = np.concatenate(rings)
+        b = np.concatenate([np.roll(r, -1, axis=0) for r in rings])
+        counts = np.array([len(r) for r in rings])
+        owner = np.repeat(np.arange(len(rings)), counts)
+        starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.intp)
+        bbox = np.array([[r[:, 0].min(), r[:, 1].min(), r[:, 0].max(), r[:, 1].max()] for r in rings])
+        return cls(a, b, owner, starts, bbox, tuple(rings))
+
+    @property
+    def count(self) -> int:
+        return len(self.starts)
+
+    def subset(self, keep: np.ndarray) -> "_Polygons":
+        return _Polygons.from_rings([self.rings[i] for i in np.flatnonzero(keep)])
+
+    def reduce_min(self, per_edge: np.ndarray) -> np.ndarray:
+        """(N, E) -> (N, P) minimum over each polygon's edges."""
+        return np.minimum.reduceat(per_edge, self.starts, axis=1)
+
+    def inside(self, p: np.ndarray) -> np.ndarray:
+        """(N, P) bool: point strictly inside (even-odd crossing rule; boundary is outside)."""
+        px, py = p[:, 0:1], p[:, 1:2]
+        ax, ay, bx, by = self.a[:, 0], self.a[:, 1], self.b[:, 0], self.b[:, 1]
+        straddle = (ay > py) != (by > py)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xcross = ax + (py - ay) * (bx - ax) / (by - ay)
+        crossing = straddle & (px < xcross)
+        odd = np.add.reduceat(crossing.astype(np.int8), self.starts, axis=1) % 2 == 1
+        return odd & (self.boundary_distance(p) > 1e-12)
+
+    def boundary_distance(self, p: np.ndarray) -> np.ndarray:
+        """(N, P) Euclidean distance from each point to each polygon's boundary."""
+        return self.reduce_min(_point_segment_distance(p[:, None, :], self.a[None], self.b[None]))
+
+
+def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance from points ``p`` to segments ``a``–``b`` (broadcasting, last axis = 2)."""
+    ab = b - a
+    denom = np.sum(ab * ab, axis=-1)
+    t = np.sum((p - a) * ab, axis=-1) / np.where(denom > 0, denom, 1.0)
+    t = np.clip(t, 0.0, 1.0)
+    d = p - (a + t[..., None] * ab)
+    return np.sqrt(np.sum(d * d, axis=-1))
+
+
+def _cross(ax, ay, bx, by):
+    return ax * by - ay * bx
+
+
+def _segments_properly_intersect(p, q, a, b) -> np.ndarray:
+    """Segments p–q and a–b cross at a single interior point of both (broadcasting)."""
+    r = q - p
+    s = b - a
+    d1 = _cross(s[..., 0], s[..., 1], p[..., 0] - a[..., 0], p[..., 1] - a[..., 1])
+    d2 = _cross(s[..., 0], s[..., 1], q[..., 0] - a[..., 0], q[..., 1] - a[..., 1])
+    d3 = _cross(r[..., 0], r[..., 1], a[..., 0] - p[..., 0], a[..., 1] - p[..., 1])
+    d4 = _cross(r[..., 0], r[..., 1], b[..., 0] - p[..., 0], b[..., 1] - p[..., 1])
+    return (d1 * d2 < 0) & (d3 * d4 < 0)
+
+
+def _segment_segment_distance(p, q, a, b) -> np.ndarray:
+    """Minimum distance between segments p–q and a–b (0 when they intersect), broadcasting."""
+    d = np.minimum(
+        np.minimum(_point_segment_distance(p, a, b), _point_segment_distance(q, a, b)),
+        np.minimum(_point_segment_distance(a, p, q), _point_segment_distance(b, p, q)),
+    )
+    return np.where(_segments_properly_intersect(p, q, a, b), 0.0, d)
+
+
+@dataclass(frozen=True, eq=False)
+class ObstacleSet:
+    """Exclusion zones (inflated by ``margin_m``) and inclusion zones (shrunk by it), local frame.
+
+    ``rects`` (R, 4) ``[xmin, ymin, xmax, ymax]``; polygons as edges; ``circles`` (C, 3)
+    ``[north, east, radius]``. Build with :meth:`from_fences` or :meth:`from_rects`.
+    """
+
+    rects: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
+    polys: _Polygons = field(default_factory=_Polygons)
+    circles: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    margin_m: float = 0.0
+    incl_polys: _Polygons = field(default_factory=_Polygons)
+    incl_circles: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+
+    _visible_box: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if not np.isfinite(self.margin_m) or self.margin_m < 0:
+            raise ConfigError(f"margin must be a finite number >= 0 m, got {self.margin_m!r}")
+        r = np.ascontiguousarray(self.rects, dtype=float).reshape(-1, 4)
+        object.__setattr__(self, "rects", r)
+        for i, name in enumerate(("_x0", "_y0", "_x1", "_y1")):
+            object.__setattr__(self, name, np.ascontiguousarray(r[:, i]))
+
+    # ---- construction -------------------------------------------------------------------
+    @classmethod
+    def from_rects(cls, rects, margin_m: float = 0.0) -> "ObstacleSet":
+        """Axis-aligned rectangles (R, 4) ``[xmin, ymin, xmax, ymax]`` in metres."""
+        r = np.asarray(rects, dtype=float).reshape(-1, 4)
+        return cls(rects=r, margin_m=float(margin_m))
+
+    @classmethod
+    def from_zones(cls, zones: tuple[Zone, ...] | list[Zone], margin_m: float = 0.0) -> "ObstacleSet":
+        rects, rings, circles, incl_rings, incl_circles = [], [], [], [], []
+        for z in zones:
+            if z.kind == "circle":
+                row = [z.vertices_ne[0, 0], z.vertices_ne[0, 1], z.radius_m]
+                (circles if z.role == "exclusion" else incl_circles).append(row)
+            elif z.role == "exclusion" and z.is_axis_rect:
+                rects.append(z.bbox())
+            else:
+                (rings if z.role == "exclusion" else incl_rings).append(z.vertices_ne)
+        return cls(
+            rects=np.asarray(rects, dtype=float).reshape(-1, 4),
+            polys=_Polygons.from_rings(rings),
+            circles=np.asarray(circles, dtype=float).reshape(-1, 3),
+            margin_m=float(margin_m),
+            incl_polys=_Polygons.from_rings(incl_rings),
+            incl_circles=np.asarray(incl_circles, dtype=float).reshape(-1, 3),
+        )
+
+    @classmethod
+    def from_fences(cls, fences: FenceSet, margin_m: float = 0.0) -> "ObstacleSet":
+        return cls.from_zones(fences.zones, margin_m)
+
+    # ---- sizes and subsets --------------------------------------------------------------
+    @property
+    def count(self) -> int:
+        """Number of exclusion obstacles."""
+        return len(self.rects) + self.polys.count + len(self.circles)
+
+    @property
+    def has_inclusion(self) -> bool:
+        return self.incl_polys.count > 0 or len(self.incl_circles) > 0
+
+    def bboxes(self) -> np.ndarray:
+        """(O, 4) bounding boxes of the raw exclusion obstacles."""
+        c = self.circles
+        cb = np.column_stack([c[:, 0] - c[:, 2], c[:, 1] - c[:, 2], c[:, 0] + c[:, 2], c[:, 1] + c[:, 2]])
+        return np.concatenate([self.rects, self.polys.bbox.reshape(-1, 4), cb.reshape(-1, 4)])
+
+    def visible(self, box: tuple[float, float, float, float] | np.ndarray) -> "ObstacleSet":
+        """The obstacles whose inflated shape intersects the square region ``box``
+        ``(xmin, ymin, xmax, ymax)``; inclusion zones are kept whole (the area matters everywhere)."""
+        box = np.asarray(box, dtype=float)
+        m = self.margin_m
+        r = self.rects
+        # rectangle vs box: exact separation distance between two boxes.
+        dx = np.maximum(np.maximum(r[:, 0] - box[2], box[0] - r[:, 2]), 0.0)
+        dy = np.maximum(np.maximum(r[:, 1] - box[3], box[1] - r[:, 3]), 0.0)
+        keep_r = _within(dx * dx + dy * dy, m)
+        c = self.circles
+        cx = np.clip(c[:, 0], box[0], box[2])
+        cy = np.clip(c[:, 1], box[1], box[3])
+        dc = np.hypot(c[:, 0] - cx, c[:, 1] - cy) - c[:, 2]
+        keep_c = (dc < m) if m > 0 else (dc <= 0.0)
+        keep_p = np.zeros(self.polys.count, dtype=bool)
+        if self.polys.count:
+            pb = self.polys.bbox
+            bdx = np.maximum(np.maximum(pb[:, 0] - box[2], box[0] - pb[:, 2]), 0.0)
+            bdy = np.maximum(np.maximum(pb[:, 1] - box[3], box[1] - pb[:, 3]), 0.0)
+            keep_p = _within(bdx * bdx + bdy * bdy, m)
+        overlap = (dx == 0.0) & (dy == 0.0)
+        return ObstacleSet(
+            rects=r[keep_r],
+            polys=self.polys if keep_p.all() else self.polys.subset(keep_p),
+            circles=c[keep_c],
+            margin_m=m,
+            incl_polys=self.incl_polys,
+            incl_circles=self.incl_circles,
+            _visible_box=box if bool(np.all(overlap[keep_r])) else None,
+        )
+
+    # ---- points --------------------------------------------------------------------------
+    def distances(self, p: np.ndarray) -> np.ndarray:
+        """(N, O) Euclidean distance from each point to each raw obstacle (0 inside)."""
+        p = np.asarray(p, dtype=float).reshape(-1, 2)
+        parts = []
+        if len(self.rects):
+            parts.append(np.sqrt(_rect_sqdist(p, self.rects)))
+        if self.polys.count:
+            d = self.polys.boundary_distance(p)
+            parts.append(np.where(self.polys.inside(p), 0.0, d))
+        if len(self.circles):
+            parts.append(np.maximum(_circle_signed(p, self.circles), 0.0))
+        if not parts:
+            return np.zeros((len(p), 0))
+        return np.concatenate(parts, axis=1)
+
+    def point_hits(self, p: np.ndarray) -> np.ndarray:
+        """(N, O) bool: the point lies in the inflated obstacle (inside, or nearer than the margin)."""
+        p = np.asarray(p, dtype=float).reshape(-1, 2)
+        m = self.margin_m
+        parts = []
+        if len(self.rects):
+            r = self.rects
+            if m > 0:
+                parts.append(_rect_sqdist(p, r) < m * m)
+            else:
+                x, y = p[:, 0:1], p[:, 1:2]
+                parts.append((x > r[:, 0]) & (x < r[:, 2]) & (y > r[:, 1]) & (y < r[:, 3]))
+        if self.polys.count:
+            inside = self.polys.inside(p)
+            parts.append(inside | (self.polys.boundary_distance(p) < m) if m > 0 else inside)
+        if len(self.circles):
+            parts.append(_circle_signed(p, self.circles) < m)
+        if not parts:
+            return np.zeros((len(p), 0), dtype=bool)
+        return np.concatenate(parts, axis=1)
+
+    def outside_area(self, p: np.ndarray) -> np.ndarray:
+        """(N,) bool: the point is not inside every inclusion zone shrunk by the margin."""
+        p = np.asarray(p, dtype=float).reshape(-1, 2)
+        out = np.zeros(len(p), dtype=bool)
+        m = self.margin_m
+        if self.incl_polys.count:
+            inside = self.incl_polys.inside(p)
+            if m > 0:
+                inside &= self.incl_polys.boundary_distance(p) >= m
+            out |= ~inside.all(axis=1)
+        if len(self.incl_circles):
+            out |= ~(_circle_signed(p, self.incl_circles) <= -m).all(axis=1)
+        return out
+
+    def point_violations(self, p: np.ndarray) -> np.ndarray:
+        """(N,) int: how many constraints each point breaks (eq. 6): inflated obstacles it is in,
+        plus one if it is outside the operating area."""
+        p = np.asarray(p, dtype=float).reshape(-1, 2)
+        v = self.point_hits(p).sum(axis=1)
+        if self.has_inclusion:
+            v = v + self.outside_area(p)
+        return v.astype(np.intp)
+
+    def point_query(self, p: np.ndarray, box, distance: str | None = "ray") -> tuple[np.ndarray | None, np.ndarray]:
+        """Both things the objective needs in one pass: per-obstacle distances (N, O) for f2 —
+        ``"ray"`` (:meth:`ray_distances`), ``"exact"`` (Euclidean, minus the margin) or None —
+        and the violation count (N,) of :meth:`point_violations`.
+
+        Rectangle-only sets (the paper's maps) take a fused kernel: with ex/ey the signed
+        axis separations, a ray along x hits iff ey <= 0, at max(ex, 0), and a visible
+        rectangle's hit always lies inside the region, so the region limit holds by itself."""
+        p = np.asarray(p, dtype=float).reshape(-1, 2)
+        if self.polys.count or len(self.circles) or self.has_inclusion or len(self.rects) == 0:
+            d = None
+            if distance == "ray":
+                d = self.ray_distances(p, box)
+            elif distance == "exact":
+                d = np.maximum(self.distances(p) - self.margin_m, 0.0)
+            return d, self.point_violations(p)
+        # ex, ey: signed separations (N, R) from each rectangle's x and y slabs; a point is
+        # strictly inside when both are negative.
+        x, y = p[:, 0:1], p[:, 1:2]
+        ex = np.maximum(self._x0 - x, x - self._x1)
+        ey = np.maximum(self._y0 - y, y - self._y1)
+        m = self.margin_m
+        if m > 0:
+            exp = np.maximum(ex, 0.0)
+            eyp = np.maximum(ey, 0.0)
+            sq = exp * exp + eyp * eyp
+            viol = np.count_nonzero(sq < m * m, axis=1)
+        else:
+            viol = np.count_nonzero(np.maximum(ex, ey) < 0, axis=1)
+        if distance is None:
+            return None, viol
+        if distance == "exact":
+            if m == 0:
+                exp, eyp = np.maximum(ex, 0.0), np.maximum(ey, 0.0)
+                sq = exp * exp + eyp * eyp
+            return np.maximum(np.sqrt(sq) - m, 0.0), viol
+        if not self._region_limited(box):  # hits might fall outside the region
+            return self.ray_distances(p, box), viol
+        # in the y slab the x-rays hit at ex; else in the x slab the y-rays hit at ey; else
+        # no ray hits. Inside points come out negative: clamp to 0.
+        d = np.where(ey <= 0, ex, np.where(ex <= 0, ey, np.inf))
+        return np.maximum(d - m, 0.0), viol
+
+    def _region_limited(self, box) -> bool:
+        """Every rectangle overlaps ``box``: then each axis-ray hit lies inside the region."""
+        if self._visible_box is not None and np.array_equal(self._visible_box, box):
+            return True
+        r = self.rects
+        box = np.asarray(box, dtype=float)
+        return bool(np.all((r[:, 0] <= box[2]) & (r[:, 2] >= box[0]) & (r[:, 1] <= box[3]) & (r[:, 3] >= box[1])))
+
+    def ray_distances(self, p: np.ndarray, box) -> np.ndarray:
+        """(N, O) shortest hit of the four axis-parallel rays from each point to each obstacle
+        (the paper's "ray concept", eq. 2), each ray limited to the square region ``box``;
+        ``inf`` where no ray hits inside the region, 0 for a point inside the obstacle.
+        Distances are to the raw shape minus the margin (clamped at 0)."""
+        p = np.asarray(p, dtype=float).reshape(-1, 2)
+        box = np.asarray(box, dtype=float)
+        x, y = p[:, 0:1], p[:, 1:2]
+        lim = (box[2] - x, x - box[0], box[3] - y, y - box[1])  # +x, -x, +y, -y ray lengths
+        parts = []
+        if len(self.rects):
+            r = self.rects
+            xmin, ymin, xmax, ymax = r[:, 0], r[:, 1], r[:, 2], r[:, 3]
+            in_y = (y >= ymin) & (y <= ymax)
+            in_x = (x >= xmin) & (x <= xmax)
+            inf = np.inf
+            hx_pos = np.where(in_y & (xmin >= x), xmin - x, inf)
+            hx_neg = np.where(in_y & (xmax <= x), x - xmax, inf)
+            hy_pos = np.where(in_x & (ymin >= y), ymin - y, inf)
+            hy_neg = np.where(in_x & (ymax <= y), y - ymax, inf)
+            d = _limit_rays((hx_pos, hx_neg, hy_pos, hy_neg), lim)
+            inside = in_x & in_y
+            parts.append(np.where(inside, 0.0, d))
+        if self.polys.count:
+            parts.append(self._poly_rays(p, lim))
+        if len(self.circles):
+            parts.append(self._circle_rays(p, lim))
+        if not parts:
+            return np.zeros((len(p), 0))
+        d = np.concatenate(parts, axis=1)
+        if self.margin_m > 0:
+            d = np.maximum(d - self.margin_m, 0.0)
+        return d
+
+    def _poly_rays(self, p, lim):
+        x, y = p[:, 0:1], p[:, 1:2]
+        P = self.polys
+        ax, ay, bx, by = P.a[:, 0], P.a[:, 1], P.b[:, 0], P.b[:, 1]
+        inf = np.inf
+        with np.errstate(divide="ignore", invalid="ignore"):
+            # rays along x cross edges that straddle the point's y (closed on both ends).
+            sy = (np.minimum(ay, by) <= y) & (np.maximum(ay, by) >= y)
+            flat_y = ay == by
+            xc = np.where(flat_y, np.where(np.abs(ax - x) < np.abs(bx - x), ax, bx), ax + (y - ay) * (bx - ax) / (by - ay))
+            # a flat edge on the ray: nearest endpoint ahead is the hit.
+            xc_pos = np.where(flat_y, np.where(np.minimum(ax, bx) >= x, np.minimum(ax, bx), np.where(np.maximum(ax, bx) >= x, x, np.nan)), xc)
+            xc_neg = np.where(flat_y, np.where(np.maximum(ax, bx) <= x, np.maximum(ax, bx), np.where(np.minimum(ax, bx) <= x, x, np.nan)), xc)
+            hx_pos = np.where(sy & (xc_pos >= x), xc_pos - x, inf)
+            hx_neg = np.where(sy & (xc_neg <= x), x - xc_neg, inf)
+            sx = (np.minimum(ax, bx) <= x) & (np.maximum(ax, bx) >= x)
+            flat_x = ax == bx
+            yc = np.where(flat_x, ay, ay + (x - ax) * (by - ay) / (bx - ax))
+            yc_pos = np.where(flat_x, np.where(np.minimum(ay, by) >= y, np.minimum(ay, by), np.where(np.maximum(ay, by) >= y, y, np.nan)), yc)
+            yc_neg = np.where(flat_x, np.where(np.maximum(ay, by) <= y, np.maximum(ay, by), np.where(np.minimum(ay, by) <= y, y, np.nan)), yc)
+            hy_pos = np.where(sx & (yc_pos >= y), yc_pos - y, inf)
+            hy_neg = np.where(sx & (yc_neg <= y), y - yc_neg, inf)
+        hits = tuple(P.reduce_min(np.where(np.isnan(h), inf, h)) for h in (hx_pos, hx_neg, hy_pos, hy_neg))
+        d = _limit_rays(hits, lim)
+        return np.where(P.inside(p), 0.0, d)
+
+    def _circle_rays(self, p, lim):
+        x, y = p[:, 0:1], p[:, 1:2]
+        c = self.circles
+        cx, cy, r = c[:, 0], c[:, 1], c[:, 2]
+        inf = np.inf
+        with np.errstate(invalid="ignore"):
+            hy = np.sqrt(r * r - (y - cy) ** 2)  # half chord along x at the point's y
+            hx = np.sqrt(r * r - (x - cx) ** 2)
+        okx = np.isfinite(hy)
+        oky = np.isfinite(hx)
+        hx_pos = np.where(okx & (cx - hy >= x), cx - hy - x, inf)
+        hx_neg = np.where(okx & (cx + hy <= x), x - cx - hy, inf)
+        hy_pos = np.where(oky & (cy - hx >= y), cy - hx - y, inf)
+        hy_neg = np.where(oky & (cy + hx <= y), y - cy - hx, inf)
+        d = _limit_rays((hx_pos, hx_neg, hy_pos, hy_neg), lim)
+        return np.where(_circle_signed(p, c) < 0, 0.0, d)
+
+    # ---- segments --------------------------------------------------------------------------
+    def segment_hits(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """(N, O) bool: segment a_i–b_i crosses the inflated obstacle (its interior when the
+        margin is 0, or passes nearer than the margin). ``a`` may be (2,) for a common start."""
+        b = np.asarray(b, dtype=float).reshape(-1, 2)
+        a = np.broadcast_to(np.asarray(a, dtype=float).reshape(-1, 2), b.shape)
+        m = self.margin_m
+        parts = []
+        if len(self.rects):
+            parts.append(_segment_rect_hits(a, b, self.rects, m))
+        if self.polys.count:
+            P = self.polys
+            if m > 0:
+                d = P.reduce_min(_segment_segment_distance(a[:, None], b[:, None], P.a[None], P.b[None]))
+                hit = d < m
+            else:
+                proper = _segments_properly_intersect(a[:, None], b[:, None], P.a[None], P.b[None])
+                hit = np.add.reduceat(proper.astype(np.int8), P.starts, axis=1) > 0
+            hit |= P.inside(a) | P.inside(b) | P.inside(0.5 * (a + b))
+            parts.append(hit)
+        if len(self.circles):
+            c = self.circles
+            d = _point_segment_distance(c[None, :, :2], a[:, None], b[:, None]) - c[None, :, 2]
+            parts.append(d < m)
+        if not parts:
+            return np.zeros((len(b), 0), dtype=bool)
+        return np.concatenate(parts, axis=1)
+
+    def segments_leave_area(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """(N,) bool: the segment leaves some inclusion zone (or comes nearer than the margin to
+        its boundary)."""
+        b = np.asarray(b, dtype=float).reshape(-1, 2)
+        a = np.broadcast_to(np.asarray(a, dtype=float).reshape(-1, 2), b.shape)
+        out = self.outside_area(a) | self.outside_area(b)
+        m = self.margin_m
+        P = self.incl_polys
+        if P.count:
+            if m > 0:
+                d = P.reduce_min(_segment_segment_distance(a[:, None], b[:, None], P.a[None], P.b[None]))
+                out |= (d < m).any(axis=1)
+            else:
+                proper = _segments_properly_intersect(a[:, None], b[:, None], P.a[None], P.b[None])
+                out |= proper.any(axis=1)
+                out |= self.outside_area(0.5 * (a + b))
+        # a segment between two points inside a disc stays inside it: endpoints suffice.
+        return out
+
+    def segment_violations(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """(N,) int: inflated obstacles each segment crosses, plus one if it leaves the area."""
+        v = self.segment_hits(a, b).sum(axis=1)
+        if self.has_inclusion:
+            v = v + self.segments_leave_area(a, b)
+        return v.astype(np.intp)
+
+    def segments_clear(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """(N,) bool: the straight segment a_i–b_i is free of every inflated zone and stays in the area."""
+        return self.segment_violations(a, b) == 0
+
+
+def _within(sqdist: np.ndarray, m: float) -> np.ndarray:
+    """Separation (squared) below the margin; with no margin, overlap or touching."""
+    return sqdist < m * m if m > 0 else sqdist <= 0.0
+
+
+def _rect_sqdist(p: np.ndarray, r: np.ndarray) -> np.ndarray:
+    x, y = p[:, 0:1], p[:, 1:2]
+    dx = np.maximum(np.maximum(r[:, 0] - x, 0.0), x - r[:, 2])
+    dy = np.maximum(np.maximum(r[:, 1] - y, 0.0), y - r[:, 3])
+    return dx * dx + dy * dy
+
+
+def _circle_signed(p: np.ndarray, c: np.ndarray) -> np.ndarray:
+    return np.hypot(p[:, 0:1] - c[:, 0], p[:, 1:2] - c[:, 1]) - c[:, 2]
+
+
+def _limit_rays(hits, lim):
+    out = None
+    for h, L in zip(hits, lim):
+        h = np.where(h <= L, h, np.inf)
+        out = h if out is None else np.minimum(out, h)
+    return out
+
+
+def _segment_rect_hits(a: np.ndarray, b: np.ndarray, r: np.ndarray, m: float) -> np.ndarray:
+    """(N, R) segment vs rectangle: interior crossing (m = 0) or distance < m, exactly."""
+    ax, ay = a[:, 0:1], a[:, 1:2]
+    dx, dy = b[:, 0:1] - ax, b[:, 1:2] - ay
+    xmin, ymin, xmax, ymax = r[:, 0], r[:, 1], r[:, 2], r[:, 3]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tx1, tx2 = (xmin - ax) / dx, (xmax - ax) / dx
+        ty1, ty2 = (ymin - ay) / dy, (ymax - ay) / dy
+    zx, zy = dx == 0, dy == 0
+    inx = (ax > xmin) & (ax < xmax)
+    iny = (ay > ymin) & (ay < ymax)
+    lo_x = np.where(zx, np.where(inx, -np.inf, np.inf), np.minimum(tx1, tx2))
+    hi_x = np.where(zx, np.where(inx, np.inf, -np.inf), np.maximum(tx1, tx2))
+    lo_y = np.where(zy, np.where(iny, -np.inf, np.inf), np.minimum(ty1, ty2))
+    hi_y = np.where(zy, np.where(iny, np.inf, -np.inf), np.maximum(ty1, ty2))
+    lo = np.maximum(np.maximum(lo_x, lo_y), 0.0)
+    hi = np.minimum(np.minimum(hi_x, hi_y), 1.0)
+    crosses = lo < hi
+    if m <= 0:
+        return crosses
+    p = a[:, None, :]
+    q = b[:, None, :]
+    near = (_rect_sqdist(a, r) < m * m) | (_rect_sqdist(b, r) < m * m)
+    corners = (
+        np.stack([xmin, ymin], -1),
+        np.stack([xmax, ymin], -1),
+        np.stack([xmax, ymax], -1),
+        np.stack([xmin, ymax], -1),
+    )
+    for c in corners:
+        near |= _point_segment_distance(c[None, :, :], p, q) < m
+    return crosses | near

@@ -1,0 +1,1 @@
+"""The paper's planner: guided function Φ (objective), constrained ABC (cabc), the region-limited agent (planner)."""

@@ -1,0 +1,72 @@
+"""Planner parameters in one validated, frozen dataclass (SPEC §4)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+from companion.errors import ConfigError
+
+Profile = Literal["paper", "safe"]
+DistanceMode = Literal["ray", "exact"]
+PROFILES: tuple[str, ...] = ("paper", "safe")
+
+
+@dataclass(frozen=True, slots=True)
+class PlannerConfig:
+    """Everything the region-limited cABC agent needs besides the map.
+
+    bees        N, candidate positions per step (eq. 7); the paper does not state it.
+    iters       I, cABC iterations inside each region (0 = best of the random candidates).
+    max_steps   M, outer steps before the agent gives up (the paper uses 200).
+    region_m    side of the square sensing region R_k centred on the agent, metres.
+    limit       scout limit (failed trials before a candidate is re-seeded); None = 2·N.
+    weights     (w1, w2, w3) of Φ = w1·f1 + w2·f2 + w3·f3 (eq. 4).
+    distance    "ray": d_j of eq. 2 by four axis-parallel rays (the paper); "exact": Euclidean.
+    margin_m    safety margin inflating every zone (0 for the paper's experiments).
+    profile     "paper": only candidate points are checked (eq. 6); "safe": the straight segment
+                from the current position must be clear too, and is never emitted otherwise.
+    """
+
+    bees: int = 40
+    iters: int = 8
+    max_steps: int = 200
+    region_m: float = 10.0
+    limit: int | None = None
+    weights: tuple[float, float, float] = (1.0, 0.2, 0.03)
+    distance: DistanceMode = "ray"
+    margin_m: float = 0.0
+    profile: Profile = "paper"
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.bees, int) or self.bees < 2:
+            raise ConfigError(f"bees (N) must be an integer >= 2, got {self.bees!r}")
+        if not isinstance(self.iters, int) or self.iters < 0:
+            raise ConfigError(f"iters (I) must be an integer >= 0, got {self.iters!r}")
+        if not isinstance(self.max_steps, int) or self.max_steps < 1:
+            raise ConfigError(f"max_steps (M) must be an integer >= 1, got {self.max_steps!r}")
+        if not (isinstance(self.region_m, (int, float)) and math.isfinite(self.region_m) and self.region_m > 0):
+            raise ConfigError(f"region side must be a finite number > 0 m, got {self.region_m!r}")
+        if self.limit is not None and (not isinstance(self.limit, int) or self.limit < 1):
+            raise ConfigError(f"scout limit must be an integer >= 1, got {self.limit!r}")
+        w = tuple(self.weights)
+        if len(w) != 3 or not all(isinstance(x, (int, float)) and math.isfinite(x) and x >= 0 for x in w):
+            raise ConfigError(f"weights must be three finite numbers >= 0, got {self.weights!r}")
+        if sum(w) == 0:
+            raise ConfigError("weights must not all be 0")
+        object.__setattr__(self, "weights", tuple(float(x) for x in w))
+        if self.distance not in ("ray", "exact"):
+            raise ConfigError(f"distance must be 'ray' or 'exact', got {self.distance!r}")
+        if not (math.isfinite(self.margin_m) and self.margin_m >= 0):
+            raise ConfigError(f"margin must be a finite number >= 0 m, got {self.margin_m!r}")
+        if self.profile not in PROFILES:
+            raise ConfigError(f"profile must be one of {', '.join(PROFILES)}, got {self.profile!r}")
+
+    @property
+    def scout_limit(self) -> int:
+        return self.limit if self.limit is not None else 2 * self.bees
+
+    @property
+    def checks_segments(self) -> bool:
+        return self.profile != "paper"

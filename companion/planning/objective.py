@@ -1,0 +1,72 @@
+"""The guided function Φ = w1·f1 + w2·f2 + w3·f3 of the paper (eqs. 1–4), as pure vectorised
+functions of a candidate population (N, 2), plus the constraint count of eq. 6."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from companion.geo.obstacles import ObstacleSet
+
+_TINY = 1e-9
+
+
+def f1_goal_distance(x: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    """Eq. 1: Euclidean distance from each candidate (N, 2) to the goal (2,) -> (N,)."""
+    return np.hypot(x[:, 0] - goal[0], x[:, 1] - goal[1])
+
+
+def f2_pushback(d: np.ndarray) -> np.ndarray:
+    """Eq. 2: Σ_j 1/d_j over the visible obstacles, from distances (N, O) -> (N,).
+
+    Obstacles no ray reaches inside the region (d = inf) contribute 0; a distance of 0 (a point
+    on or inside the obstacle) is clamped to 1e-9 so infeasible candidates stay finite."""
+    if d.shape[1] == 0:
+        return np.zeros(d.shape[0])
+    return np.sum(1.0 / np.maximum(d, _TINY), axis=1)
+
+
+def f3_turn_angle(x: np.ndarray, current: np.ndarray, previous: np.ndarray | None) -> np.ndarray:
+    """Eq. 3: angle (rad) between the new step x − x_k and the last step x_k − x_{k−1}; 0 on the
+    first step (π/2 for a candidate exactly on x_k, where the angle is undefined)."""
+    if previous is None:
+        return np.zeros(len(x))
+    u = current - previous
+    nu = float(np.hypot(u[0], u[1]))
+    if nu == 0.0:
+        return np.zeros(len(x))
+    v = x - current
+    nv = np.hypot(v[:, 0], v[:, 1])
+    c = (v @ (u / nu)) / np.maximum(nv, 1e-12)  # a candidate on x_k gets c = 0
+    return np.arccos(np.clip(c, -1.0, 1.0, out=c))
+
+
+@dataclass(frozen=True, eq=False)
+class StepProblem:
+    """One region's optimisation problem (eqs. 5–6): the agent at ``current`` with the last
+    position ``previous`` sees ``obstacles`` (already limited to the region) inside ``box``."""
+
+    current: np.ndarray
+    previous: np.ndarray | None
+    goal: np.ndarray
+    box: np.ndarray
+    obstacles: ObstacleSet
+    weights: tuple[float, float, float]
+    distance: str = "ray"
+    check_segments: bool = False
+
+    def evaluate(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Candidates (N, 2) -> (Φ (N,), violations (N,) int). Pure: no state, no randomness."""
+        w1, w2, w3 = self.weights
+        phi = w1 * f1_goal_distance(x, self.goal)
+        obs = self.obstacles
+        need_d = w2 != 0.0 and obs.count > 0
+        d, viol = obs.point_query(x, self.box, self.distance if need_d else None)
+        if need_d:
+            phi += w2 * f2_pushback(d)
+        if w3 != 0.0:
+            phi += w3 * f3_turn_angle(x, self.current, self.previous)
+        if self.check_segments:
+            viol = obs.segment_violations(self.current, x)
+        return phi, viol

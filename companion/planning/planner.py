@@ -1,0 +1,173 @@
+"""The region-limited agent of the paper (§IV): at each step cABC picks the next position inside
+the square sensing region around the agent, seeing only the obstacles that intersect it.
+
+:class:`Planner` takes one step from a given position (the flight loop calls it with the
+vehicle's measured position); :func:`plan_path` repeats steps offline until the goal or M steps.
+Profiles (SPEC §4): ``paper`` checks candidate points only (eq. 6); ``safe`` also requires the
+straight segment from the current position to be clear and never emits a step that is not.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from companion.errors import ScenarioError
+from companion.geo.obstacles import ObstacleSet
+from companion.planning.cabc import cabc_minimise
+from companion.planning.config import PlannerConfig
+from companion.planning.objective import StepProblem
+
+Bounds = tuple[float, float, float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class Step:
+    """Outcome of one planning step. ``next_ne`` (2,) is where to go (the current position when
+    no feasible candidate was found); ``phi`` is Φ at ``next_ne``."""
+
+    next_ne: np.ndarray
+    reached_goal: bool
+    feasible: bool
+    phi: float
+    evaluations: int
+    visible: int
+    time_s: float
+    reason: str = ""
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """A whole offline plan: ``path`` (K, 2) from start (to the goal when ``success``)."""
+
+    path: np.ndarray
+    success: bool
+    steps: int
+    length_m: float
+    time_s: float
+    reason: str
+    step_stats: tuple[Step, ...] = field(default=(), repr=False)
+
+    def to_json(self) -> dict:
+        return {
+            "success": bool(self.success),
+            "steps": int(self.steps),
+            "length": float(self.length_m),
+            "time_s": float(self.time_s),
+            "path": [[float(x), float(y)] for x, y in self.path],
+        }
+
+
+def path_length(path: np.ndarray) -> float:
+    """Sum of segment lengths of a (K, 2) path, metres."""
+    if len(path) < 2:
+        return 0.0
+    return float(np.sum(np.hypot(*np.diff(path, axis=0).T)))
+
+
+class Planner:
+    """One agent on one map: ``obstacles`` (inflated by their margin), ``goal_ne`` (2,),
+    optional map ``bounds`` (xmin, ymin, xmax, ymax) that every region is clipped to."""
+
+    def __init__(self, obstacles: ObstacleSet, goal_ne, config: PlannerConfig, bounds: Bounds | None = None) -> None:
+        self.obstacles = obstacles
+        self.goal = np.asarray(goal_ne, dtype=float).reshape(2)
+        self.config = config
+        self.bounds = None if bounds is None else np.asarray(bounds, dtype=float)
+
+    def region(self, current: np.ndarray) -> np.ndarray:
+        """R_k: the square of side ``region_m`` centred on ``current``, clipped to the bounds."""
+        h = 0.5 * self.config.region_m
+        box = np.array([current[0] - h, current[1] - h, current[0] + h, current[1] + h])
+        if self.bounds is not None:
+            box[:2] = np.maximum(box[:2], self.bounds[:2])
+            box[2:] = np.minimum(box[2:], self.bounds[2:])
+        return box
+
+    def _clear(self, obs: ObstacleSet, current: np.ndarray, pts: np.ndarray) -> np.ndarray:
+        if self.config.checks_segments:
+            return obs.segment_violations(current, pts) == 0
+        return obs.point_violations(pts) == 0
+
+    def step(self, current_ne, previous_ne=None, rng: np.random.Generator | None = None) -> Step:
+        """One region-limited cABC step from ``current_ne`` (2,); ``previous_ne`` feeds f3."""
+        if rng is None:
+            raise ValueError("pass a numpy.random.Generator: the planner has no hidden randomness")
+        t0 = time.perf_counter()
+        cfg = self.config
+        current = np.asarray(current_ne, dtype=float).reshape(2)
+        previous = None if previous_ne is None else np.asarray(previous_ne, dtype=float).reshape(2)
+        box = self.region(current)
+        obs = self.obstacles.visible(box)
+        goal_in = bool(box[0] <= self.goal[0] <= box[2] and box[1] <= self.goal[1] <= box[3])
+        if goal_in and self._clear(obs, current, self.goal[None])[0]:
+            return Step(self.goal.copy(), True, True, 0.0, 0, obs.count, time.perf_counter() - t0, "goal in region")
+        problem = StepProblem(current, previous, self.goal, box, obs, cfg.weights, cfg.distance, cfg.checks_segments)
+        res = cabc_minimise(problem.evaluate, box[:2], box[2:], cfg.bees, cfg.iters, rng, cfg.scout_limit)
+        dt = time.perf_counter() - t0
+        if not res.feasible_found:
+            return Step(current.copy(), False, False, float("nan"), res.evaluations, obs.count, dt, "no feasible candidate in the region")
+        return Step(res.x, False, True, res.phi, res.evaluations, obs.count, dt)
+
+
+def check_scenario(obstacles: ObstacleSet, start, goal, bounds: Bounds | None = None) -> None:
+    """Raise :class:`ScenarioError` for a start or goal inside an (inflated) zone, outside the
+    operating area or the bounds, or non-finite."""
+    for name, p in (("start", start), ("goal", goal)):
+        p = np.asarray(p, dtype=float).reshape(2)
+        if not np.all(np.isfinite(p)):
+            raise ScenarioError(f"{name} {p.tolist()} is not a finite position")
+        if bounds is not None and not (bounds[0] <= p[0] <= bounds[2] and bounds[1] <= p[1] <= bounds[3]):
+            raise ScenarioError(f"{name} ({p[0]:.2f}, {p[1]:.2f}) is outside the map bounds {list(bounds)}")
+        hits = obstacles.point_hits(p[None])[0]
+        if hits.any():
+            j = int(np.flatnonzero(hits)[0])
+            raise ScenarioError(
+                f"{name} ({p[0]:.2f}, {p[1]:.2f}) is inside obstacle {j}"
+                + (f" (inflated by the {obstacles.margin_m:g} m margin)" if obstacles.margin_m > 0 else "")
+            )
+        if obstacles.has_inclusion and obstacles.outside_area(p[None])[0]:
+            raise ScenarioError(f"{name} ({p[0]:.2f}, {p[1]:.2f}) is outside the operating area (inclusion zone)")
+
+
+def plan_path(
+    obstacles: ObstacleSet,
+    start_ne,
+    goal_ne,
+    config: PlannerConfig,
+    rng: np.random.Generator,
+    bounds: Bounds | None = None,
+    check_reachable: bool = True,
+) -> PlanResult:
+    """Plan a whole path offline by repeating :meth:`Planner.step` from the start.
+
+    Ends with success when the goal is stepped onto, or with failure after M steps. With
+    ``check_reachable`` a goal that no path can reach (start and goal in different connected
+    parts of the free space) is reported at once instead of being looped on."""
+    from companion.planning.reachability import reachable
+
+    start = np.asarray(start_ne, dtype=float).reshape(2)
+    goal = np.asarray(goal_ne, dtype=float).reshape(2)
+    check_scenario(obstacles, start, goal, bounds)
+    t0 = time.perf_counter()
+    if check_reachable and not reachable(obstacles, start, goal, bounds):
+        return PlanResult(start[None].copy(), False, 0, 0.0, time.perf_counter() - t0, "goal unreachable: no free path connects start and goal")
+    planner = Planner(obstacles, goal, config, bounds)
+    path = [start]
+    previous = None
+    stats: list[Step] = []
+    reason = f"no arrival after {config.max_steps} steps (M)"
+    success = False
+    for _ in range(config.max_steps):
+        s = planner.step(path[-1], previous, rng)
+        stats.append(s)
+        if s.feasible and not np.array_equal(s.next_ne, path[-1]):
+            previous = path[-1]
+            path.append(s.next_ne)
+        if s.reached_goal:
+            success, reason = True, "goal reached"
+            break
+    p = np.asarray(path)
+    return PlanResult(p, success, len(stats), path_length(p), time.perf_counter() - t0, reason, tuple(stats))
