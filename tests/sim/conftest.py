@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
+import threading
 import time
 from typing import Any
 
@@ -110,6 +112,22 @@ class Client:
                 return None
         mav.mission_ack_send(1, 1, 0, mission_type)
         return items
+
+    @contextlib.contextmanager
+    def heartbeating(self, rate_hz: float = 5.0):
+        """Send heartbeats from a background thread while the block runs (for blocking waits)."""
+        stop = threading.Event()
+
+        def run() -> None:
+            while not stop.wait(1.0 / rate_hz):
+                self.heartbeat()
+        t = threading.Thread(target=run, daemon=True)
+        t.start()
+        try:
+            yield
+        finally:
+            stop.set()
+            t.join(2.0)
 
     def close(self) -> None:
         self.m.close()
