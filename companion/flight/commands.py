@@ -140,7 +140,9 @@ async def fly_async(opts: FlyOptions, fences: FenceSet | None = None, on_ready: 
                           heartbeat_hz=min(1.0 * scale, 20.0))
     with FlightLog(opts.log_path) as flog:
         async with open_link(link_cfg) as link:
-            vehicle = Vehicle(link, setpoint_frame=opts.setpoint_frame)  # type: ignore[arg-type]
+            # 1 s per attempt in vehicle time (a sped-up mock answers at once), 6 attempts in all
+            vehicle = Vehicle(link, setpoint_frame=opts.setpoint_frame, command_timeout_s=max(1.0 / scale, 0.05),  # type: ignore[arg-type]
+                              command_retries=5)
             try:
                 try:
                     await vehicle.wait_ready(opts.ready_timeout_s, rate_hz=max(opts.mission_cfg.rate_hz, 10.0))

@@ -92,7 +92,14 @@ def _vehicle_fence_file(tmp: Path, fs: FenceSet, anchor: LocalFrame, scenario: d
 async def run_demo(map_path: str | Path = "geofences/map1.json", dialect: str = "ardupilot", speedup: float = 10.0,
                    out: str | Path | None = None, log_path: str | Path | None = None, status: bool = False,
                    seed: int = 0, alt_m: float = 10.0, mission_cfg: MissionConfig | None = None,
-                   vehicle_overrides: dict | None = None, fences_from_vehicle: bool = False) -> DemoResult:
+                   vehicle_overrides: dict | None = None, fences_from_vehicle: bool = False,
+                   fly_overrides: dict | None = None, during=None) -> DemoResult:
+    """Fly ``map_path`` against an in-process mock vehicle.
+
+    ``vehicle_overrides`` / ``fly_overrides`` replace fields of the VehicleConfig / FlyOptions
+    (fault injection, signing keys, missions); ``during(vehicle)`` is an optional coroutine run
+    beside the flight (tests use it to inject faults mid-flight) and cancelled when it ends.
+    """
     from sim import MockVehicle, VehicleConfig
 
     fs, anchor, start, goal, scenario = place_map(map_path)
@@ -113,7 +120,18 @@ async def run_demo(map_path: str | Path = "geofences/map1.json", dialect: str = 
             opts = FlyOptions(connect=f"udpout:{host}:{port}", goal=(float(glat[0]), float(glon[0])),
                               mission_cfg=mission_cfg, log_path=None if log_path is None else str(log_path),
                               fences_from_vehicle=fences_from_vehicle)
-            result = await fly_async(opts, fences=None if fences_from_vehicle else fs)
+            if fly_overrides:
+                opts = replace(opts, **fly_overrides)
+                if "goal_ne" in fly_overrides or "mission_from_vehicle" in fly_overrides or "mission" in fly_overrides:
+                    opts = replace(opts, goal=None)
+            preloaded = None if (opts.fences_from_vehicle or opts.fences) else fs
+            async with asyncio.TaskGroup() as tg:
+                side = tg.create_task(during(v), name="demo-during") if during is not None else None
+                try:
+                    result = await fly_async(opts, fences=preloaded)
+                finally:
+                    if side is not None:
+                        side.cancel()
             await asyncio.sleep(0.2)
             breaches = int(v.breach_count)
             track = np.array([(n, e) for (_t, n, e, _d) in v.track], dtype=float).reshape(-1, 2)

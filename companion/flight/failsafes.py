@@ -130,7 +130,7 @@ async def guard(vehicle, watch: TakeoverWatch, cfg: FailsafeConfig, on_event=Non
         await asyncio.sleep(poll_s)
         if watch.mode_seen is not None:
             raise ModeChangedByPilot(watch.mode_seen, vehicle.dialect.guided_mode)
-        age = vehicle.heartbeat_age_s()
+        age = vehicle.link_age_s()
         if lost_since is None:
             if age > loss_s:
                 lost_since = time.monotonic()
@@ -156,23 +156,33 @@ async def guard(vehicle, watch: TakeoverWatch, cfg: FailsafeConfig, on_event=Non
             except Exception as exc:  # report the link loss, not the failed hold
                 log.warning("hold after link loss failed: %s", exc)
             raise LinkLost(f"vehicle link lost for {outage:.1f} s; --on-link-loss abort: the vehicle was told to hold")
-        if mode == vehicle.dialect.guided_mode:
+        if not vehicle.dialect.is_px4:
+            # ArduPilot holds its last position target through an outage: still GUIDED → carry on.
             watch.link_lost = False
+            if mode != vehicle.dialect.guided_mode:
+                raise ModeChangedByPilot(mode, vehicle.dialect.guided_mode)
             lost_since = None
             vehicle.set_setpoint(vehicle.position_ne())
             vehicle.commanding = True
+            emit("resumed", mode=mode)
             continue
-        if vehicle.dialect.is_px4 and mode in PX4_OFFBOARD_LOSS_MODES and vehicle.state.armed:
-            # PX4's offboard-loss failsafe fired during the outage: re-engage from where it is now.
+        # PX4: stream the current position at once (keeps OFFBOARD if it survived), then let its
+        # offboard-loss timer settle: a drop to a failsafe mode now is the outage's, not a pilot's.
+        vehicle.set_setpoint(vehicle.position_ne())
+        vehicle.commanding = True
+        await asyncio.sleep(1.5 / time_scale)
+        mode = vehicle.state.mode
+        if mode != vehicle.dialect.guided_mode:
+            if mode not in PX4_OFFBOARD_LOSS_MODES or not vehicle.state.armed:
+                vehicle.commanding = False
+                watch.link_lost = False
+                raise ModeChangedByPilot(mode, vehicle.dialect.guided_mode)
             vehicle.set_setpoint(vehicle.position_ne())
-            vehicle.commanding = True
-            await asyncio.sleep(1.1 / time_scale)
             async with asyncio.timeout(15):
                 await vehicle.set_mode(vehicle.dialect.guided_mode)
-            watch.link_lost = False
-            lost_since = None
             log.warning("re-entered OFFBOARD after PX4's offboard-loss failsafe (%s)", mode)
             emit("offboard_reengaged", from_mode=mode)
-            continue
+        else:
+            emit("resumed", mode=mode)
         watch.link_lost = False
-        raise ModeChangedByPilot(mode, vehicle.dialect.guided_mode)
+        lost_since = None

@@ -69,6 +69,7 @@ class VehicleState:
     system_status: int | None = None
     heartbeat_monotonic: float | None = None
     heartbeats: int = 0
+    rx_monotonic: float | None = None                        # any message from the autopilot
     local_ned: tuple[float, float, float] | None = None      # (north_m, east_m, down_m) from the EKF origin
     local_monotonic: float | None = None
     global_position: tuple[float, float, float, float] | None = None  # (lat_deg, lon_deg, alt_amsl_m, rel_alt_m)
@@ -94,7 +95,7 @@ class Vehicle:
     """The autopilot on the other end of ``link``. Call :meth:`wait_ready` first."""
 
     def __init__(self, link: Link, setpoint_frame: SetpointFrame = "auto", command_timeout_s: float = 1.0,
-                 command_retries: int = 3) -> None:
+                 command_retries: int = 5) -> None:
         self.link = link
         self.state = VehicleState()
         self.dialect: Dialect = ARDUPILOT
@@ -123,6 +124,7 @@ class Vehicle:
         t = m.get_type()
         s = self.state
         now = time.monotonic()
+        s.rx_monotonic = now
         if t == "HEARTBEAT":
             if m.get_srcComponent() != self.target[1]:
                 return
@@ -160,6 +162,11 @@ class Vehicle:
     def heartbeat_age_s(self) -> float:
         hb = self.state.heartbeat_monotonic
         return math.inf if hb is None else time.monotonic() - hb
+
+    def link_age_s(self) -> float:
+        """Seconds since anything (heartbeat or telemetry) arrived from the autopilot."""
+        t = self.state.rx_monotonic
+        return math.inf if t is None else time.monotonic() - t
 
     # ------------------------------------------------------------------ readiness
     async def wait_ready(self, timeout_s: float = 15.0, rate_hz: float = 10.0, origin_wait_s: float = 2.0) -> None:
@@ -405,7 +412,10 @@ class Vehicle:
             await self.arm()
             await self.command(mav2.MAV_CMD_NAV_TAKEOFF, p7=float(alt_m))
             self.set_setpoint(here, alt_m)
-        await self.wait_until(lambda: self.altitude_m() >= 0.9 * alt_m, timeout_s, f"climb to {alt_m:g} m")
+        await self.wait_until(lambda: self.altitude_m() >= 0.9 * alt_m or not self.state.armed, timeout_s,
+                              f"climb to {alt_m:g} m")
+        if not self.state.armed:
+            raise NotReady(f"the vehicle disarmed during takeoff ({self.latest_statustext() or 'no reason given'})")
         self.commanding = True
 
     async def hold(self) -> None:
