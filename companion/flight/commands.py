@@ -234,6 +234,8 @@ def fly_command(
     sysid: int | None = None,
     upload_fences: bool = False,
     stuck_retries: int = 0,
+    ready_timeout: float = 20.0,
+    time_scale: float = 1.0,
 ) -> int:
     """``beeline fly``: returns the exit code (0 = every leg reached)."""
     try:
@@ -248,14 +250,14 @@ def fly_command(
         mcfg = MissionConfig(
             alt_m=alt, rate_hz=rate, acceptance_m=acceptance, then=then, margin_m=margin, planner=pcfg, seed=seed,  # type: ignore[arg-type]
             failsafe=FailsafeConfig(link_loss_s=link_loss_timeout, on_link_loss=on_link_loss, stuck_retries=stuck_retries),  # type: ignore[arg-type]
-            status=not quiet,
+            status=not quiet, time_scale=time_scale,
         )
         opts = FlyOptions(
             connect=connect, fences=fences, fences_from_vehicle=fences_from_vehicle,
             goal=parse_pair(goal, "--goal"), goal_ne=parse_pair(goal_ne, "--goal-ne"), mission=mission,
             mission_from_vehicle=mission_from_vehicle, mission_cfg=mcfg, log_path=log,
             signing_key=None if signing_key is None else signing_key_from_text(signing_key),
-            setpoint_frame=setpoint_frame, sysid=sysid, upload_fences=upload_fences,
+            setpoint_frame=setpoint_frame, sysid=sysid, upload_fences=upload_fences, ready_timeout_s=ready_timeout,
         )
     except (BeelineError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -19,6 +19,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import math
+import sys
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Literal
@@ -95,6 +96,8 @@ class MissionResult:
     dialect: str = ""
     events: list[dict] = field(default_factory=list)
     link_counters: dict = field(default_factory=dict)
+    time_scale: float = 1.0
+    max_stream_gap_s: float = 0.0
 
     def plan_ms(self, q: float) -> float:
         return float(np.percentile(self.plan_times_s, q) * 1e3) if self.plan_times_s else float("nan")
@@ -104,7 +107,10 @@ class MissionResult:
             "reached": self.reached, "legs": f"{self.legs_reached}/{self.legs}", "reason": self.reason,
             "path_length_m": round(self.path_length_m, 1), "flight_time_s": round(self.flight_time_s, 1),
             "setpoints_sent": self.setpoints_sent, "setpoint_rate_hz": round(self.setpoint_rate_hz, 1),
-            "planning_cycles": self.cycles, "plan_p50_ms": round(self.plan_ms(50), 2), "plan_p99_ms": round(self.plan_ms(99), 2),
+            **({"time_scale": self.time_scale, "flight_time_vehicle_s": round(self.flight_time_s * self.time_scale, 1),
+                "setpoint_rate_vehicle_hz": round(self.setpoint_rate_hz / self.time_scale, 1)}
+               if self.time_scale != 1.0 else {}),
+            "max_setpoint_gap_ms": round(self.max_stream_gap_s * 1e3, 1), "planning_cycles": self.cycles, "plan_p50_ms": round(self.plan_ms(50), 2), "plan_p99_ms": round(self.plan_ms(99), 2),
             "origin": self.origin_source, "dialect": self.dialect,
         }
 
@@ -122,7 +128,8 @@ class MissionRunner:
         self.obstacles = ObstacleSet.from_fences(fences, margin_m=cfg.margin_m)
         self.bounds = fences.bounds
         self.rng = np.random.default_rng(cfg.seed)
-        self.result = MissionResult(legs=len(self.legs), dialect=vehicle.dialect.name, origin_source=vehicle.origin_source)
+        self.result = MissionResult(legs=len(self.legs), dialect=vehicle.dialect.name, origin_source=vehicle.origin_source,
+                                    time_scale=cfg.time_scale)
         self.stuck = StuckDetector(cfg.failsafe, clock=lambda: time.monotonic() * cfg.time_scale)
         vehicle.time_scale = cfg.time_scale
         self.watch = TakeoverWatch(vehicle)
@@ -161,6 +168,10 @@ class MissionRunner:
             rate_hz=self.cfg.rate_hz, planner=str(self.cfg.planner),
         )
         remove = v.link.add_listener(self.watch.on_message)
+        # Planning runs in a worker thread; hand the GIL back to the event loop (the setpoint
+        # streamer) every 1 ms instead of 5 ms so a long numpy step cannot stall the stream.
+        old_switch = sys.getswitchinterval()
+        sys.setswitchinterval(min(old_switch, 0.001))
         try:
             async with asyncio.TaskGroup() as tg:
                 tasks = [
@@ -187,6 +198,7 @@ class MissionRunner:
             await self._hold_on_interrupt()
             raise
         finally:
+            sys.setswitchinterval(old_switch)
             remove()
             self._finish()
         return self.result
@@ -221,6 +233,7 @@ class MissionRunner:
         r.flight_time_s = 0.0 if self._t_start is None else time.monotonic() - self._t_start
         st = v.stream_stats()
         r.setpoints_sent, r.setpoint_rate_hz = st.sent, st.rate_hz
+        r.max_stream_gap_s = v.max_stream_gap_s
         r.link_counters = v.link.counters.as_dict()
         self.flog.write("end", **r.summary(), exit_code=r.exit_code, link=r.link_counters)
 

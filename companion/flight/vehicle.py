@@ -112,6 +112,8 @@ class Vehicle:
         self.setpoint_alt_m: float = 0.0
         self.commanding = False
         self.setpoints_sent = 0
+        self.max_stream_gap_s = 0.0  # longest pause between two setpoints while streaming (wall s)
+        self._gap_ref: float | None = None
         self._stream_started: float | None = None
         self._stream_first_send: float | None = None
         self.time_scale = 1.0  # vehicle seconds per wall second (the mock's speedup)
@@ -363,6 +365,9 @@ class Vehicle:
         now = time.monotonic()
         if self._stream_first_send is None:
             self._stream_first_send = now
+        if self._gap_ref is not None:
+            self.max_stream_gap_s = max(self.max_stream_gap_s, now - self._gap_ref)
+        self._gap_ref = now
         self._stream_last_send = now
 
     async def stream_setpoints(self, rate_hz: float = 10.0) -> None:
@@ -374,6 +379,8 @@ class Vehicle:
         while True:
             if self.commanding:
                 self.send_setpoint()
+            else:
+                self._gap_ref = None  # a pause we chose is not a gap
             next_t += period
             delay = next_t - loop.time()
             if delay < -period:  # fell behind (a stalled loop): do not burst to catch up
