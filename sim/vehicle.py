@@ -597,6 +597,8 @@ class MockVehicle:
             except Exception:
                 self.counters["rx_handler_errors"] += 1
                 log.exception("error handling %s from %s", msg.get_type(), addr)
+        if msgs:
+            self._snapshot = self._make_snapshot()  # a state read after an ACK reflects the command
 
     def _classify_and_handle(self, msg: Any, addr: Address) -> None:
         if isinstance(msg, mavlink.MAVLink_bad_data):

@@ -4,14 +4,17 @@ from __future__ import annotations
 
 import contextlib
 import math
+import os
 import threading
 import time
 from typing import Any
 
 import pytest
-from pymavlink import mavutil
 
-from sim import MockVehicle, VehicleConfig
+os.environ.setdefault("MAVLINK20", "1")  # before mavutil is imported: speak MAVLink 2 from the first frame
+from pymavlink import mavutil  # noqa: E402
+
+from sim import MockVehicle, VehicleConfig  # noqa: E402
 
 NAN = float("nan")
 
@@ -24,6 +27,8 @@ class Client:
         self.m = mavutil.mavlink_connection(f"udpout:{host}:{port}", source_system=source_system,
                                             source_component=source_component, **kwargs)
         self.heartbeat()
+        # mavutil sends MAVLink 1 until it hears MAVLink 2 (extensions such as mission_type would be lost)
+        self.wait_heartbeat(5.0)
 
     def heartbeat(self) -> None:
         self._last_hb = time.monotonic()
