@@ -301,30 +301,34 @@ class ObstacleSet:
         ex = np.maximum(self._x0 - x, x - self._x1)
         ey = np.maximum(self._y0 - y, y - self._y1)
         m = self.margin_m
-        if m > 0:
-            exp = np.maximum(ex, 0.0)
-            eyp = np.maximum(ey, 0.0)
-            sq = exp * exp + eyp * eyp
-            viol = np.count_nonzero(sq < m * m, axis=1)
-        else:
-            viol = np.count_nonzero(np.maximum(ex, ey) < 0, axis=1)
-        if distance is None:
-            return None, viol
-        if distance == "exact":
-            if m == 0:
-                exp, eyp = np.maximum(ex, 0.0), np.maximum(ey, 0.0)
+        if m > 0 or distance != "ray" or not self._region_limited(box):
+            if m > 0:
+                exp = np.maximum(ex, 0.0)
+                eyp = np.maximum(ey, 0.0)
                 sq = exp * exp + eyp * eyp
-            return np.maximum(np.sqrt(sq) - m, 0.0), viol
-        if not self._region_limited(box):  # hits might fall outside the region
-            return self.ray_distances(p, box), viol
-        # in the y slab the x-rays hit at ex; else in the x slab the y-rays hit at ey; else
-        # no ray hits. Inside points come out negative: clamp to 0.
-        d = np.where(ey <= 0, ex, np.where(ex <= 0, ey, np.inf))
-        return np.maximum(d - m, 0.0), viol
+                viol = np.count_nonzero(sq < m * m, axis=1)
+            else:
+                viol = np.count_nonzero(np.maximum(ex, ey) < 0, axis=1)
+            if distance is None:
+                return None, viol
+            if distance == "exact":
+                if m == 0:
+                    exp, eyp = np.maximum(ex, 0.0), np.maximum(ey, 0.0)
+                    sq = exp * exp + eyp * eyp
+                return np.maximum(np.sqrt(sq) - m, 0.0), viol
+            if not self._region_limited(box):  # hits might fall outside the region
+                return self.ray_distances(p, box), viol
+            return np.maximum(np.where(ey <= 0, ex, np.where(ex <= 0, ey, np.inf)) - m, 0.0), viol
+        # the paper's case (no margin, rays): in the y slab the x-rays hit at ex, else in the
+        # x slab the y-rays hit at ey, else nothing is hit; d < 0 exactly when strictly inside.
+        d = np.where(ey < 0, ex, np.where(ex <= 0, ey, np.inf))
+        viol = np.count_nonzero(d < 0, axis=1)
+        return np.maximum(d, 0.0, out=d), viol
 
     def _region_limited(self, box) -> bool:
         """Every rectangle overlaps ``box``: then each axis-ray hit lies inside the region."""
-        if self._visible_box is not None and np.array_equal(self._visible_box, box):
+        vb = self._visible_box
+        if vb is not None and (vb is box or np.array_equal(vb, box)):
             return True
         r = self.rects
         box = np.asarray(box, dtype=float)

@@ -24,7 +24,8 @@ def fitness(phi: np.ndarray) -> np.ndarray:
     """Eq. 9 in its standard form: 1/(1+Φ) for Φ >= 0, 1+|Φ| for Φ < 0 (larger is better).
 
     The paper prints the two cases swapped, which would reward larger Φ; see docs/algorithm.md."""
-    return np.where(phi >= 0, 1.0 / (1.0 + np.abs(phi)), 1.0 + np.abs(phi))
+    a = np.abs(phi)
+    return np.where(phi >= 0, 1.0 / (1.0 + a), 1.0 + a)
 
 
 def deb_better(phi_a, viol_a, phi_b, viol_b) -> np.ndarray:
@@ -140,36 +141,38 @@ class CABC:
 
     def onlooker_phase(self) -> None:
         """Sweep the bees in order, each chosen when rand < p_i (eq. 10), until N are chosen;
-        all N neighbours are evaluated in one batch, then applied in order of selection."""
+        all N neighbours are evaluated in one batch. A bee chosen several times keeps the best
+        of its neighbours (Deb's order) if it beats the bee; each failed neighbour is a trial."""
         p = onlooker_probabilities(self.phi, self.viol)
         picks = self._onlooker_picks(p)
         v = self._neighbours(picks)
         phi_v, viol_v = self._eval(v)
-        # a bee may be picked more than once: apply its proposals one round at a time.
-        # round r holds each bee's r-th pick, so a round never repeats a bee.
-        order = np.argsort(picks, kind="stable")
+        order = np.lexsort((phi_v, viol_v, picks))  # per bee: fewest violations, then smallest Φ
         sp = picks[order]
-        new = np.empty(len(sp), dtype=bool)
-        new[0] = True
-        np.not_equal(sp[1:], sp[:-1], out=new[1:])
-        starts = np.flatnonzero(new)
-        rank = np.arange(len(sp)) - np.repeat(starts, np.diff(np.append(starts, len(sp))))
-        for r in range(int(rank.max()) + 1):
-            sel = order[rank == r]
-            self._greedy(picks[sel], v[sel], phi_v[sel], viol_v[sel])
+        first = np.empty(len(sp), dtype=bool)
+        first[0] = True
+        np.not_equal(sp[1:], sp[:-1], out=first[1:])
+        best = order[first]
+        idx = sp[first]
+        win = deb_better(phi_v[best], viol_v[best], self.phi[idx], self.viol[idx])
+        w, wb = idx[win], best[win]
+        self.x[w] = v[wb]
+        self.phi[w] = phi_v[wb]
+        self.viol[w] = viol_v[wb]
+        self.trial += np.bincount(picks, minlength=self.n)
+        self.trial[w] = 0
 
     def _onlooker_picks(self, p: np.ndarray) -> np.ndarray:
-        if not np.any(p > 0):
-            p = np.full_like(p, 0.5)
+        """Indices of the N bees chosen by the cyclic sweep (each p_i > 0 for N >= 2)."""
+        total = float(p.sum())
         picks: list[np.ndarray] = []
         need = self.n
         while need > 0:
-            sweeps = max(2, int(np.ceil(2.0 * need / max(p.sum(), 1e-9))))
-            r = self.rng.random((sweeps, self.n))
-            hit = np.flatnonzero((r < p).ravel()) % self.n
+            sweeps = max(2, int(2.0 * need / total) + 1)
+            hit = np.flatnonzero((self.rng.random((sweeps, self.n)) < p).ravel()) % self.n
             picks.append(hit[:need])
             need -= len(picks[-1])
-        return np.concatenate(picks)
+        return picks[0] if len(picks) == 1 else np.concatenate(picks)
 
     def scout_phase(self) -> bool:
         """Re-seed (eq. 7) every bee whose trial counter reached the limit; True if any was."""

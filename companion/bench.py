@@ -1,0 +1,142 @@
+"""`beeline bench`: measure the planner (never asserted in tests; figures go to docs/benchmarks.md).
+
+Sections: ``step`` — one planning step (μs p50/p99) by population N and visible rectangles,
+I = 8; ``path`` — one whole path on each paper map (ms p50); ``experiments`` — evaluations/s
+and experiment rows per executor (from companion.experiments, when present); ``all``.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, numpy {np.__version__}"
+
+
+def visible_rects(count: int, box: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """``count`` small rectangles (R, 4) inside the region ``box``, all of them visible."""
+    span = box[2:] - box[:2]
+    lo = box[:2] + rng.random((count, 2)) * span * 0.9
+    size = rng.uniform(0.02, 0.08, (count, 2)) * span
+    return np.hstack([lo, np.minimum(lo + size, box[2:])])
+
+
+def bench_step(bees: int, rects: int, iters: int = 8, reps: int = 300, seed: int = 0) -> tuple[float, float]:
+    """p50, p99 in μs of :meth:`Planner.step` with ``rects`` visible rectangles."""
+    from companion.geo.obstacles import ObstacleSet
+    from companion.planning.config import PlannerConfig
+    from companion.planning.planner import Planner
+
+    rng = np.random.default_rng(seed)
+    cfg = PlannerConfig(bees=bees, iters=iters, region_m=10.0, weights=(1.0, 0.2, 0.03))
+    cur = np.array([50.0, 50.0])
+    box = np.array([45.0, 45.0, 55.0, 55.0])
+    obs = ObstacleSet.from_rects(visible_rects(rects, box, rng))
+    assert obs.visible(box).count == rects
+    planner = Planner(obs, np.array([95.0, 90.0]), cfg, (0.0, 0.0, 100.0, 100.0))
+    prev = np.array([46.0, 47.0])
+    for _ in range(20):
+        planner.step(cur, prev, rng)
+    t = np.empty(reps)
+    for k in range(reps):
+        t0 = time.perf_counter()
+        planner.step(cur, prev, rng)
+        t[k] = time.perf_counter() - t0
+    return float(np.percentile(t, 50) * 1e6), float(np.percentile(t, 99) * 1e6)
+
+
+def bench_path(map_name: str, weights=(1.0, 0.2, 0.03), profile: str = "paper", runs: int = 20) -> dict:
+    """Whole offline paths on a paper map: time p50 (ms) over ``runs`` seeds, success count."""
+    from companion.geo.formats import load_fences
+    from companion.geo.obstacles import ObstacleSet
+    from companion.planning.config import PlannerConfig
+    from companion.planning.planner import plan_path
+
+    fs = load_fences(ROOT / "geofences" / map_name)
+    obs = ObstacleSet.from_fences(fs)
+    cfg = PlannerConfig(weights=weights, profile=profile)
+    times, ok, succ_times = [], 0, []
+    for s in range(runs):
+        r = plan_path(obs, fs.start_ne, fs.goal_ne, cfg, np.random.default_rng(s), fs.bounds)
+        times.append(r.time_s)
+        if r.success:
+            ok += 1
+            succ_times.append(r.time_s)
+    return {
+        "p50_ms": float(np.median(times) * 1e3),
+        "p50_success_ms": float(np.median(succ_times) * 1e3) if succ_times else float("nan"),
+        "success": ok,
+        "runs": runs,
+    }
+
+
+def run_bench(what: str = "all", quick: bool = False) -> int:
+    from rich.console import Console
+    from rich.table import Table
+
+    if what not in ("all", "step", "path", "experiments", "suite"):
+        print(f"error: unknown bench section {what!r} (all, step, path, experiments, suite)")
+        return 2
+    con = Console()
+    con.print(f"machine: {_machine()}")
+    reps = 100 if quick else 400
+    if what in ("all", "step"):
+        t = Table(title="one planning step, I = 8, region 10 m (μs)")
+        t.add_column("N")
+        for r in (5, 20, 50):
+            t.add_column(f"{r} rects p50", justify="right")
+            t.add_column(f"{r} rects p99", justify="right")
+        for n in (20, 40, 80):
+            row = [str(n)]
+            for r in (5, 20, 50):
+                p50, p99 = bench_step(n, r, reps=reps)
+                row += [f"{p50:.0f}", f"{p99:.0f}"]
+            t.add_row(*row)
+        con.print(t)
+    if what in ("all", "path"):
+        t = Table(title="one whole path, N = 40, I = 8, M = 200 (20 seeds)")
+        for c in ("map", "weights", "profile", "p50 ms (all)", "p50 ms (arrivals)", "arrived"):
+            t.add_column(c)
+        for m in ("map1.json", "map2.json"):
+            for prof in ("paper", "safe"):
+                r = bench_path(m, profile=prof, runs=5 if quick else 20)
+                t.add_row(m, "1.0,0.2,0.03", prof, f"{r['p50_ms']:.1f}", f"{r['p50_success_ms']:.1f}", f"{r['success']}/{r['runs']}")
+        con.print(t)
+    if what in ("all", "experiments"):
+        try:
+            from companion.experiments.commands import bench_experiments
+        except ImportError:
+            con.print("experiments: not available in this build")
+        else:
+            t = Table(title="experiments")
+            t.add_column("measure")
+            t.add_column("value", justify="right")
+            for k, v in bench_experiments(quick=quick):
+                t.add_row(k, v)
+            con.print(t)
+    if what in ("all", "suite"):
+        try:
+            from companion.suite.bench import bench_suite_rows
+        except ImportError:
+            if what == "suite":
+                con.print("suite: not available in this build")
+        else:
+            for table in bench_suite_rows(quick=quick):
+                con.print(table)
+    return 0
