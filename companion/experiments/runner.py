@@ -23,6 +23,7 @@ from typing import Callable, Iterable, Sequence
 import numpy as np
 
 from companion.errors import ScenarioError
+from companion.geo.fences import FenceSet
 from companion.geo.formats import load_fences
 from companion.geo.obstacles import ObstacleSet
 from companion.planning.config import PlannerConfig
@@ -34,9 +35,11 @@ Bounds = tuple[float, float, float, float]
 
 @dataclass(frozen=True, eq=False)
 class Scenario:
-    """A research map: obstacles (margin 0), start and goal (2,) north/east metres, bounds."""
+    """A research map: its fence set, obstacles (margin 0), start and goal (2,) north/east
+    metres, bounds (xmin, ymin, xmax, ymax)."""
 
     name: str
+    fences: FenceSet
     obstacles: ObstacleSet
     start_ne: np.ndarray
     goal_ne: np.ndarray
@@ -49,7 +52,7 @@ class Scenario:
         if fs.start_ne is None or fs.goal_ne is None:
             raise ScenarioError(f"{path}: an experiment map needs a start and a goal")
         obstacles = ObstacleSet.from_fences(fs, margin_m=margin_m)
-        return cls(Path(path).stem, obstacles, fs.start_ne, fs.goal_ne, fs.bounds)
+        return cls(Path(path).stem, fs, obstacles, fs.start_ne, fs.goal_ne, fs.bounds)
 
     def straight_m(self) -> float:
         """Length of the straight start–goal segment, metres."""
