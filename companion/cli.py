@@ -24,6 +24,18 @@ app.add_typer(fences_app, name="fences")
 EXIT_BAD_INPUT = 2
 
 
+def _shipped(path: str) -> str:
+    """A relative path that does not exist here but ships with Beeline (geofences/...) resolves
+    against the project, so `beeline demo` works from any directory."""
+    from pathlib import Path
+
+    p = Path(path)
+    if p.exists() or p.is_absolute():
+        return path
+    cand = Path(__file__).resolve().parents[1] / p
+    return str(cand) if cand.exists() else path
+
+
 def _fail(msg: str, code: int = EXIT_BAD_INPUT) -> None:
     print(f"error: {msg}", file=sys.stderr)
     raise typer.Exit(code)
@@ -58,7 +70,7 @@ def plan(
         _fail(f"--format must be text or json, got {format!r}")
     try:
         req = PlanRequest(
-            fences=fences, start=start, goal=goal, weights=weights, profile=profile, region=region, bees=bees,
+            fences=_shipped(fences), start=start, goal=goal, weights=weights, profile=profile, region=region, bees=bees,
             iters=iters, max_steps=max_steps, margin=margin, distance=distance, seed=seed, out=out, alt=alt, plot=plot,
         )
         code = run_plan(req, fmt=format)
@@ -167,7 +179,7 @@ def demo(
     Exit 0 only if the goal was reached with no fence breach counted by the vehicle."""
     from companion.flight.commands import demo_command
 
-    raise typer.Exit(demo_command(map=map, dialect=dialect, speedup=speedup, out=out, log=log, quiet=quiet, seed=seed, alt=alt))
+    raise typer.Exit(demo_command(map=_shipped(map), dialect=dialect, speedup=speedup, out=out, log=log, quiet=quiet, seed=seed, alt=alt))
 
 
 @app.command(context_settings={"allow_extra_args": True, "ignore_unknown_options": True, "help_option_names": []})
