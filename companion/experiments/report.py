@@ -209,8 +209,7 @@ def plot_heatmap(w1: Sequence[float], w2: Sequence[float], w3: Sequence[float], 
     vmin, vmax = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
     n = len(w3)
     fig, axes = plt.subplots(1, n, figsize=(3.6 * n + 1.2, 3.8), dpi=100, squeeze=False)
-    cmap = plt.get_cmap("viridis").copy()
-    cmap.set_bad("0.75")
+    cmap = plt.get_cmap("viridis").with_extremes(bad="0.75")
     im = None
     for c, ax in enumerate(axes[0]):
         data = np.ma.masked_invalid(np.where(np.isfinite(v[:, :, c]), v[:, :, c], np.nan)).T
