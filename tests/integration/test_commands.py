@@ -14,7 +14,8 @@ pytestmark = [pytest.mark.timeout(120), pytest.mark.slow]
 @pytest.mark.parametrize("dialect", ["ardupilot", "px4"])
 def test_demo_command_exits_0_on_map1(map1, dialect, tmp_path, capsys):
     png, log = tmp_path / "demo.png", tmp_path / "demo.jsonl"
-    assert demo_command(map=str(map1), dialect=dialect, speedup=10.0, out=str(png), log=str(log), quiet=True) == 0
+    # PX4 at speedup 5: its 1 s offboard-loss timer is 0.2 s of wall time (see test_flights.PX4_SPEEDUP)
+    assert demo_command(map=str(map1), dialect=dialect, speedup=5.0 if dialect == "px4" else 10.0, out=str(png), log=str(log), quiet=True) == 0
     out = capsys.readouterr().out
     assert "reached" in out and "fence breaches" in out
     assert png.stat().st_size > 0

@@ -25,14 +25,22 @@ from companion.planning.config import PlannerConfig
 pytestmark = [pytest.mark.timeout(90), pytest.mark.slow]
 
 SPEEDUP = 10.0
+#: PX4 leaves OFFBOARD after COM_OF_LOSS_T = 1 s of *vehicle* time without a setpoint: at speedup 10
+#: that is 0.1 s of wall time, which a loaded 2-core CI box can stall the event loop for. The PX4
+#: flights run at 5 (0.2 s) so the test is about the companion, not the CI machine's scheduler.
+PX4_SPEEDUP = 5.0
+
+
+def speedup(dialect: str) -> float:
+    return PX4_SPEEDUP if dialect == "px4" else SPEEDUP
 MARGIN_M = 2.0
 KEY = bytes(range(1, 33))
 
 
-def mission_cfg(**kw) -> MissionConfig:
+def mission_cfg(dialect: str = "ardupilot", **kw) -> MissionConfig:
     fs = kw.pop("failsafe", FailsafeConfig())
     return MissionConfig(planner=PlannerConfig(profile="safe", margin_m=MARGIN_M), margin_m=MARGIN_M,
-                         time_scale=SPEEDUP, failsafe=fs, **kw)
+                         time_scale=speedup(dialect), failsafe=fs, **kw)
 
 
 def inflated_zones(map_path, home) -> list:
@@ -57,8 +65,8 @@ async def after_takeoff(v, alt_m: float = 8.0, moved_m: float = 10.0, timeout_s:
 
 @pytest.mark.parametrize("dialect", ["ardupilot", "px4"])
 async def test_fly_map1_to_the_goal_and_land(map1, dialect, tmp_path):
-    res = await run_demo(map1, dialect, SPEEDUP, out=tmp_path / "t.png", log_path=tmp_path / "f.jsonl",
-                         mission_cfg=mission_cfg())
+    res = await run_demo(map1, dialect, speedup(dialect), out=tmp_path / "t.png", log_path=tmp_path / "f.jsonl",
+                         mission_cfg=mission_cfg(dialect))
     assert res.flight.reached, res.flight.reason
     assert res.flight.exit_code == EXIT_OK
     assert res.breaches == 0
@@ -149,7 +157,7 @@ async def test_three_waypoint_mission_from_vehicle_is_flown_in_order(map1):
 
 
 async def test_twenty_percent_packet_loss_still_arrives(map1):
-    res = await run_demo(map1, "px4", SPEEDUP, mission_cfg=mission_cfg(), vehicle_overrides={"loss": 0.2, "seed": 3})
+    res = await run_demo(map1, "px4", PX4_SPEEDUP, mission_cfg=mission_cfg("px4"), vehicle_overrides={"loss": 0.2, "seed": 3})
     assert res.flight.reached, res.flight.reason
     assert res.breaches == 0
     assert res.flight.link_counters["drops"] > 0
@@ -161,7 +169,7 @@ async def test_link_outage_mid_flight_triggers_link_loss_rule_and_resumes(map1, 
         await after_takeoff(v)
         v.start_outage(3.0)
 
-    res = await run_demo(map1, dialect, SPEEDUP, mission_cfg=mission_cfg(failsafe=FailsafeConfig(link_loss_s=1.5)),
+    res = await run_demo(map1, dialect, speedup(dialect), mission_cfg=mission_cfg(dialect, failsafe=FailsafeConfig(link_loss_s=1.5)),
                          during=outage)
     names = [e["event"] for e in res.flight.events]
     assert "link_lost" in names and "link_back" in names
@@ -195,7 +203,7 @@ async def test_pilot_mode_change_stops_all_commanding(map1, dialect):
         got["before"] = dict(v.counters)
         v.pilot_set_mode(mode)  # the RC switch: no MAVLink involved
 
-    res = await run_demo(map1, dialect, SPEEDUP, mission_cfg=mission_cfg(), during=pilot)
+    res = await run_demo(map1, dialect, speedup(dialect), mission_cfg=mission_cfg(dialect), during=pilot)
     assert res.flight.exit_code == EXIT_PILOT
     assert "took over" in res.flight.reason and mode in res.flight.reason
     assert not res.flight.reached
@@ -215,7 +223,7 @@ async def test_refused_arm_gives_clear_error_and_exit_code(map1):
 
 
 async def test_signing_key_on_both_ends_flies(map1):
-    res = await run_demo(map1, "px4", SPEEDUP, mission_cfg=mission_cfg(),
+    res = await run_demo(map1, "px4", PX4_SPEEDUP, mission_cfg=mission_cfg("px4"),
                          vehicle_overrides={"signing_key": KEY, "require_signing": True},
                          fly_overrides={"signing_key": KEY})
     assert res.flight.reached, res.flight.reason
