@@ -124,14 +124,15 @@ def _run_table(exp: Experiment, map_path: str | None, runs: int | None, executor
     for row, s in zip(rows, stats):
         p = row.paper
         cells.append((*exp.row_label(row).values(), *_stat_cells(s),
-                      p.target, p.avg_path_m, p.std_path_m, p.avg_time_s, p.std_time_s))
+                      p.target, p.avg_path_m, p.std_path_m, p.avg_time_s, p.std_time_s, s.mean_fail_gap_m))
     cfg = configs[0]
     iters = sorted({c.iters for c in configs})
     settings = (f"{scenario.name}, {k} runs per row, M = {cfg.max_steps}, "
                 f"I = {'varies' if len(iters) > 1 else iters[0]}, N = {cfg.bees} bees, region {cfg.region_m:g} m, "
                 f"profile {cfg.profile}, ray distances, margin 0. avgP/stdP/avgT/stdT over successful runs; "
-                f"times in seconds." + (f" {exp.note}." if exp.note else ""))
-    table = report.Table(f"{exp.name}: {exp.title}", (*exp.varies, *STAT_COLUMNS, *paper_cols), tuple(cells),
+                f"times in seconds; fail gap = mean distance (m) from the goal at which the failed runs ended."
+                + (f" {exp.note}." if exp.note else ""))
+    table = report.Table(f"{exp.name}: {exp.title}", (*exp.varies, *STAT_COLUMNS, *paper_cols, "fail gap"), tuple(cells),
                          note=settings)
     report.print_table(table)
     stem = setup.out / exp.name

@@ -106,7 +106,8 @@ class RowStats:
     """The paper's columns for one row plus what the figures and the inverse problem need.
 
     avgP/stdP/avgT/stdT are over successful runs (NaN when there are none);
-    ``mean_time_all_s`` and ``mean_fail_path_m`` cover all / failed runs."""
+    ``mean_time_all_s`` covers all runs; ``mean_fail_path_m`` and ``mean_fail_gap_m`` (how far
+    from the goal a failed run ended, metres) the failed ones."""
 
     config: PlannerConfig
     runs: int
@@ -117,6 +118,7 @@ class RowStats:
     std_time_s: float
     mean_time_all_s: float
     mean_fail_path_m: float
+    mean_fail_gap_m: float
     best: RunResult = field(repr=False)
 
     @property
@@ -142,9 +144,11 @@ def row_stats(config: PlannerConfig, results: Sequence[RunResult], goal_ne: np.n
         best = results[int(np.flatnonzero(ok)[np.argmin(length[ok])])]
     else:
         best = results[int(np.argmin([r.gap_m(goal_ne) for r in results]))]
-    fail = length[~ok]
+    failed = [r for r in results if not r.success]
+    fail_p = float(np.mean([r.length_m for r in failed])) if failed else math.nan
+    fail_gap = float(np.mean([r.gap_m(goal_ne) for r in failed])) if failed else math.nan
     return RowStats(config, len(results), int(ok.sum()), avg_p, std_p, avg_t, std_t, float(np.mean(t)),
-                    float(np.mean(fail)) if len(fail) else math.nan, best)
+                    fail_p, fail_gap, best)
 
 
 def make_jobs(configs: Sequence[PlannerConfig], runs: int, seed: int, common_random_numbers: bool = False) -> list[Job]:

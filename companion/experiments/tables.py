@@ -146,7 +146,8 @@ TABLES: dict[str, Experiment] = {
             (5, 125, 32, 26), (8, 132, 24, 20), (10, 116, 24, 12),
         ]),
         note="weights ω* = [1.05, 0.2, 0.03] (the paper's inverse-problem result; it does not print the "
-             "weights of Table 6); the paper's avgP/stdP columns are swapped in print and read here as stdP=34, avgP=137 ...",
+             "weights of Table 6); its printed avgP and stdP columns are swapped (row 0 reads 34, 137) and are read "
+             "here as avgP = 137, stdP = 34 and so on",
     ),
     "table7": Experiment(
         "table7", "Local number of cABC iterations (map #2)", "map2", 30, ("iters",),
