@@ -194,15 +194,12 @@ def test_segment_hits_match_shapely(zs, a, b, m):
                     assume(abs(d - m) > EPS)
                     expect = d < m
                 else:
-                    # interior crossing; skip grazing configurations
-                    assume(d > EPS or shapely.relate_pattern(g, seg, "T********") or _robust_cross(g, seg))
-                    assume(not (d <= EPS and not shapely.relate_pattern(g, seg, "T********")))
-                    expect = bool(shapely.relate_pattern(g, seg, "T********"))
+                    # interior crossing; skip configurations that only graze the boundary
+                    inner, outer = g.buffer(-EPS), g.buffer(EPS)
+                    deep = bool(inner.intersects(seg))
+                    assume(deep or not outer.intersects(seg))
+                    expect = deep
             assert bool(got[i, j]) == expect, (i, j, a[i], b[i], z.kind)
-
-
-def _robust_cross(g, seg) -> bool:
-    return bool(shapely.relate_pattern(g, seg, "T********"))
 
 
 def test_margin_inflates_exactly_like_a_disc_sum():
