@@ -1122,6 +1122,20 @@ class MockVehicle:
         if msg.tc1 == 0:
             self._send_msg(self._mav.timesync_encode(int(self._sim_time_s * 1e9), msg.ts1))
 
+    def _on_request_data_stream(self, msg: Any, src: tuple[int, int]) -> None:
+        """ArduPilot-style stream groups (MAV_DATA_STREAM_*); rate in Hz, start_stop 0 stops the group."""
+        sid = int(msg.req_stream_id)
+        if sid == M.MAV_DATA_STREAM_ALL:
+            ids = sorted({mid for group in DATA_STREAMS.values() for mid in group})
+        else:
+            ids = list(DATA_STREAMS.get(sid, ()))
+        for mid in ids:
+            if not msg.start_stop or msg.req_message_rate == 0:
+                self._intervals[mid] = None
+            else:
+                self._intervals[mid] = 1.0 / float(msg.req_message_rate)
+                self._next_due[mid] = self._sim_time_s
+
     # ---- params -------------------------------------------------------------------------
     def _send_param(self, p: Any) -> None:
         name = p.name.encode("ascii")
@@ -1436,6 +1450,7 @@ class MockVehicle:
         "HEARTBEAT": _on_heartbeat,
         "PING": _on_ping,
         "TIMESYNC": _on_timesync,
+        "REQUEST_DATA_STREAM": _on_request_data_stream,
         "PARAM_REQUEST_LIST": _on_param_request_list,
         "PARAM_REQUEST_READ": _on_param_request_read,
         "PARAM_SET": _on_param_set,

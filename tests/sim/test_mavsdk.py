@@ -135,3 +135,33 @@ async def test_mavsdk_ardupilot_guided_flight():
         await action.land()
         await v.wait_until(lambda s: s.landed and not s.armed, 40)
         assert v.state.mode == "LAND"
+        lat0, lon0 = HOME[0], HOME[1]
+        poly = Polygon([Point(lat0 + 0.0003, lon0 - 0.0003), Point(lat0 + 0.0003, lon0 + 0.0003),
+                        Point(lat0 + 0.0006, lon0 + 0.0003)], FenceType.EXCLUSION)
+        await GeofenceAsync(system).upload_geofence(GeofenceData([poly], []))
+        assert len(v.fence.zones) == 1
+        items = await MissionRawAsync(system).download_geofence()
+        assert [it.command for it in items] == [5002] * 3
+
+
+@pytest.mark.timeout(120)
+async def test_mavsdk_px4_mission_raw_upload_and_fly():
+    from mavsdk.asyncio.plugins.mission_raw import MissionItem
+    cfg = VehicleConfig(dialect="px4", speedup=SPEEDUP * 2, listen=("127.0.0.1", 0))
+    async with MockVehicle(cfg) as v, Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION)) as m:
+        system = await _connect(m, v.listen_address[1])
+        tel, action, mr = TelemetryAsync(system), ActionAsync(system), MissionRawAsync(system)
+        await _until(tel.health_all_ok)
+        lat, lon = v.origin.to_latlon(12.0, 0.0)
+        items = [MissionItem(0, 6, 22, 1, 1, 0.0, 0.0, 0.0, float("nan"), 0, 0, 5.0, 0),
+                 MissionItem(1, 6, 16, 0, 1, 0.0, 0.0, 0.0, float("nan"), int(round(lat * 1e7)),
+                             int(round(lon * 1e7)), 5.0, 0),
+                 MissionItem(2, 6, 21, 0, 1, 0.0, 0.0, 0.0, float("nan"), 0, 0, 0.0, 0)]
+        await mr.upload_mission(items)
+        down = await mr.download_mission()
+        assert [d.command for d in down] == [22, 16, 21] and math.isnan(down[1].param4)
+        await action.arm()
+        await mr.start_mission()
+        await v.wait_until(lambda s: s.mode == "AUTO.MISSION", 5)
+        await v.wait_until(lambda s: s.north_m > 11.0 and s.rel_alt_m > 4.5, 40)
+        await v.wait_until(lambda s: s.landed and not s.armed, 40)

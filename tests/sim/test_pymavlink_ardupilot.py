@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 
 import pytest
 from pymavlink import mavutil
@@ -94,6 +95,13 @@ def test_arming_checks_and_command_acks(threaded_vehicle, client_factory):
     assert c.recv("VFR_HUD", timeout_s=1.0) is None
     assert c.command(MAV.MAV_CMD_SET_MESSAGE_INTERVAL, MAV.MAVLINK_MSG_ID_VFR_HUD, 100000) == 0
     assert c.recv("VFR_HUD", timeout_s=1.0) is not None
+    # REQUEST_DATA_STREAM (Mission Planner style): stop POSITION, then restart it at 2 Hz
+    c.m.mav.request_data_stream_send(1, 1, MAV.MAV_DATA_STREAM_POSITION, 0, 0)
+    time.sleep(0.3)
+    c.drain()
+    assert c.recv("GLOBAL_POSITION_INT", timeout_s=1.0) is None
+    c.m.mav.request_data_stream_send(1, 1, MAV.MAV_DATA_STREAM_POSITION, 2, 1)
+    assert c.recv("GLOBAL_POSITION_INT", timeout_s=1.0) is not None
     # PING and TIMESYNC
     c.m.mav.ping_send(123456, 7, 0, 0)
     ping = c.recv("PING", cond=lambda p: p.seq == 7)
