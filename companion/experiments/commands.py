@@ -290,3 +290,10 @@ def experiment_command(
         console.print(f"[red]error:[/] {e}")
         return EXIT_BAD_INPUT
     return EXIT_OK
+
+
+def bench_experiments(quick: bool = False) -> list[tuple[str, str]]:
+    """The experiment rows of ``beeline bench`` (see :mod:`companion.experiments.bench`)."""
+    from companion.experiments.bench import bench_experiments as rows
+
+    return rows(quick=quick)

@@ -162,3 +162,12 @@ def test_bad_input_exits_2(args):
     kw = dict(name="table1", map_path=None, runs=None, executor="inline")
     kw.update(args)
     assert experiment_command(kw.pop("name"), kw.pop("map_path"), kw.pop("runs"), **kw) == 2
+
+
+def test_bench_rows_cover_every_executor():
+    from companion.experiments.commands import bench_experiments
+
+    rows = bench_experiments(quick=True)
+    names = " ".join(k for k, _ in rows)
+    assert "evaluations/s" in names and "1 process" in names and "process pool" in names
+    assert all(isinstance(v, str) and v for _, v in rows)
