@@ -155,6 +155,8 @@ def fly(
     sysid: Optional[int] = typer.Option(None, help="Our MAVLink system id (default: the vehicle's)."),
     upload_fences: bool = typer.Option(False, help="Upload the --fences file to the vehicle before flying."),
     stuck_retries: int = typer.Option(0, help="After a hold for no progress, try again this many times."),
+    ready_timeout: float = typer.Option(20.0, help="Seconds to wait for the vehicle (heartbeat, position, home) before giving up."),
+    time_scale: float = typer.Option(1.0, help="Vehicle seconds per wall second: the mock vehicle's --speedup (1 for a real vehicle)."),
 ) -> None:
     """Fly a vehicle around its no-fly zones, streaming cABC setpoints (ArduPilot GUIDED / PX4 OFFBOARD)."""
     options = dict(locals())

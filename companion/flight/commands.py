@@ -73,17 +73,37 @@ def parse_pair(text: str | None, what: str) -> tuple[float, float] | None:
     return a, b
 
 
-def _legs_from_items(items: list[transfer.MissionItem], vehicle: Vehicle) -> np.ndarray:
-    pts = []
+#: MAV_FRAMEs whose z is metres above home, and those whose z is metres above mean sea level.
+_REL_ALT_FRAMES = frozenset({mav2.MAV_FRAME_GLOBAL_RELATIVE_ALT, mav2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT})
+_AMSL_FRAMES = frozenset({mav2.MAV_FRAME_GLOBAL, mav2.MAV_FRAME_GLOBAL_INT})
+
+#: Legs to fly: waypoints (W, 2) in the vehicle's local frame and their altitudes above home
+#: (W entries, None = not given → ``--alt``), or () when the source has no altitudes.
+Legs = tuple[np.ndarray, tuple[float | None, ...]]
+
+
+def _item_alt_m(it: transfer.MissionItem, vehicle: Vehicle) -> float | None:
+    """A mission item's altitude above home (m), or None when its frame has no usable one
+    (terrain-relative frames: the companion has no terrain data)."""
+    if it.frame in _REL_ALT_FRAMES:
+        return float(it.alt_m)
+    if it.frame in _AMSL_FRAMES and vehicle.state.home is not None:
+        return float(it.alt_m) - vehicle.state.home[2]
+    return None
+
+
+def _legs_from_items(items: list[transfer.MissionItem], vehicle: Vehicle) -> Legs:
+    pts, alts = [], []
     for it in items:
         if vehicle.dialect.name == "ardupilot" and it.seq == 0:
             continue  # ArduPilot keeps home as mission item 0
         if it.command in NAV_WAYPOINT_COMMANDS and (it.lat_e7 or it.lon_e7):
             pts.append((it.lat_e7 / 1e7, it.lon_e7 / 1e7))
+            alts.append(_item_alt_m(it, vehicle))
     if not pts:
         raise BeelineError("the vehicle's mission has no waypoints (NAV_WAYPOINT items with a position)")
     lat, lon = np.array(pts).T
-    return vehicle.frame.to_local(lat, lon)
+    return vehicle.frame.to_local(lat, lon), tuple(alts)
 
 
 async def _fences(opts: FlyOptions, vehicle: Vehicle, preloaded: FenceSet | None) -> FenceSet:
@@ -113,23 +133,26 @@ async def _fences(opts: FlyOptions, vehicle: Vehicle, preloaded: FenceSet | None
     return fences
 
 
-async def _legs(opts: FlyOptions, vehicle: Vehicle, fences: FenceSet) -> np.ndarray:
+async def _legs(opts: FlyOptions, vehicle: Vehicle, fences: FenceSet) -> Legs:
+    """The legs and their altitudes: a goal (flown at ``--alt``), a mission file's waypoints with
+    its ``altitudes_m`` (relative to home), or the vehicle's mission items with theirs."""
     from companion.geo.formats import load_mission
 
     frame = vehicle.frame
     if opts.goal_ne is not None:
-        return np.array([opts.goal_ne], dtype=float)
+        return np.array([opts.goal_ne], dtype=float), ()
     if opts.goal is not None:
-        return frame.to_local(np.array([opts.goal[0]]), np.array([opts.goal[1]]))
+        return frame.to_local(np.array([opts.goal[0]]), np.array([opts.goal[1]])), ()
     if opts.mission is not None:
         m = load_mission(opts.mission, frame)
         if m.frame is not None and m.frame != frame:
             m = m.with_frame(frame)
-        return m.waypoints_ne
+        alts = tuple(m.altitudes_m) if len(m.altitudes_m) == len(m.waypoints_ne) else ()
+        return m.waypoints_ne, alts
     if opts.mission_from_vehicle:
         return _legs_from_items(await vehicle.download(transfer.MISSION), vehicle)
     if fences.goal_ne is not None:
-        return fences.goal_ne[None]
+        return fences.goal_ne[None], ()
     raise BeelineError("no goal: give --goal LAT,LON, --goal-ne N,E, --mission FILE or --mission-from-vehicle")
 
 
@@ -156,12 +179,12 @@ async def fly_async(opts: FlyOptions, fences: FenceSet | None = None, on_ready: 
                            setpoint_frame=vehicle.setpoint_frame)
                 try:
                     fs = await _fences(opts, vehicle, fences)
-                    legs = await _legs(opts, vehicle, fs)
+                    legs, alts = await _legs(opts, vehicle, fs)
                 except FlightError as err:
                     return MissionResult(reason=str(err), exit_code=err.exit_code, error=err)
                 if on_ready:
                     on_ready(vehicle)
-                runner = MissionRunner(vehicle, fs, legs, opts.mission_cfg, flog)
+                runner = MissionRunner(vehicle, fs, legs, opts.mission_cfg, flog, leg_alts_m=alts)
                 return await runner.run()
             finally:
                 vehicle.close()

@@ -3,10 +3,13 @@ from the vehicle's *measured* position → the next setpoint, streamed by its ow
 
 :class:`MissionRunner` owns one ``asyncio.TaskGroup`` with the setpoint streamer (default
 10 Hz, re-sends the last target), the failsafe guard, the track recorder and the optional rich
-status line; the planning cycles run in the owner itself, each step off the event loop
-(``asyncio.to_thread``) so the stream keeps its rate. A cycle replans when the vehicle is within
-``acceptance_m`` of the target or the target goes stale (``stale_s``). Legs (a goal, or a
-waypoint mission) are flown in order, then ``then`` = land | rtl | hold.
+status line; the planning cycles run in the owner itself, each step in the runner's planner
+worker process (:class:`~companion.flight.planner_worker.PlannerWorker`: started before takeoff,
+stopped in the runner's cleanup; ``planner_process=False`` runs it in a thread instead), so the
+numpy work never holds the event loop's GIL and the stream keeps its rate. A cycle replans when
+the vehicle is within ``acceptance_m`` of the target or the target goes stale (``stale_s``).
+Legs (a goal, or a waypoint mission) are flown in order, each at its own altitude when
+``leg_alts_m`` gives one, else at ``alt_m``; then ``then`` = land | rtl | hold.
 
 Defence in depth: every planned step is re-checked (``segments_clear`` from the measured
 position and ``point_violations`` of the target) before it is streamed; a failing step is
@@ -19,21 +22,21 @@ from __future__ import annotations
 import asyncio
 import logging
 import math
-import sys
 import time
 from dataclasses import dataclass, field
-from typing import Callable, Literal
+from typing import Callable, Literal, Sequence
 
 import numpy as np
 
 from companion.flight.errors import EXIT_OK, EXIT_FAILED, FlightError, PlanningStuck
 from companion.flight.failsafes import FailsafeConfig, StuckDetector, TakeoverWatch, guard
 from companion.flight.flightlog import FlightLog, zones_json
+from companion.flight.planner_worker import PlannerWorker
 from companion.flight.vehicle import Vehicle
 from companion.geo.fences import FenceSet
 from companion.geo.obstacles import ObstacleSet
 from companion.planning.config import PlannerConfig
-from companion.planning.planner import Planner, check_scenario, path_length
+from companion.planning.planner import check_scenario, path_length
 
 log = logging.getLogger(__name__)
 
@@ -47,6 +50,8 @@ class MissionConfig:
     alt_m: float = 10.0
     rate_hz: float = 10.0
     acceptance_m: float = 1.0
+    #: A waypoint counts as reached within ``acceptance_m`` horizontally and this vertically.
+    alt_acceptance_m: float = 1.0
     stale_s: float = 5.0
     then: Then = "land"
     margin_m: float = 2.0
@@ -60,6 +65,9 @@ class MissionConfig:
     #: rate, stale/stuck/link-loss times are in vehicle time and divided by it on the wall clock,
     #: so PX4's 1 s offboard-loss timer and a 3 s outage mean the same at any speedup.
     time_scale: float = 1.0
+    #: Run the planning steps in a worker process (True) or a worker thread (False: for
+    #: environments without processes; the numpy step then shares the GIL with the stream).
+    planner_process: bool = True
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.alt_m) and self.alt_m > 0):
@@ -68,10 +76,23 @@ class MissionConfig:
             raise ValueError(f"setpoint rate must be > 2 Hz (PX4 leaves OFFBOARD below it), got {self.rate_hz!r}")
         if not (math.isfinite(self.acceptance_m) and self.acceptance_m > 0):
             raise ValueError(f"acceptance radius must be > 0 m, got {self.acceptance_m!r}")
+        if not (math.isfinite(self.alt_acceptance_m) and self.alt_acceptance_m > 0):
+            raise ValueError(f"altitude acceptance must be > 0 m, got {self.alt_acceptance_m!r}")
         if not (math.isfinite(self.time_scale) and self.time_scale > 0):
             raise ValueError(f"time scale must be > 0, got {self.time_scale!r}")
         if self.then not in ("land", "rtl", "hold"):
             raise ValueError(f"--then must be land, rtl or hold, got {self.then!r}")
+
+
+def leg_altitudes(n_legs: int, alts_m: Sequence[float | None] | None, default_m: float) -> tuple[float, ...]:
+    """(n_legs,) altitude above home per leg: ``alts_m[i]`` when it is a finite number > 0, else
+    ``default_m`` (a file's 0 or missing altitude means "not given"; a copter leg at 0 m is not a
+    flight). ``alts_m`` must be empty/None or have one entry per leg."""
+    if not alts_m:
+        return (float(default_m),) * n_legs
+    if len(alts_m) != n_legs:
+        raise ValueError(f"{len(alts_m)} altitudes for {n_legs} legs: give one per waypoint or none")
+    return tuple(float(a) if a is not None and math.isfinite(a) and a > 0 else float(default_m) for a in alts_m)
 
 
 @dataclass(slots=True)
@@ -98,6 +119,7 @@ class MissionResult:
     link_counters: dict = field(default_factory=dict)
     time_scale: float = 1.0
     max_stream_gap_s: float = 0.0
+    planner_mode: str = ""
 
     def plan_ms(self, q: float) -> float:
         return float(np.percentile(self.plan_times_s, q) * 1e3) if self.plan_times_s else float("nan")
@@ -111,23 +133,30 @@ class MissionResult:
                 "setpoint_rate_vehicle_hz": round(self.setpoint_rate_hz / self.time_scale, 1)}
                if self.time_scale != 1.0 else {}),
             "max_setpoint_gap_ms": round(self.max_stream_gap_s * 1e3, 1), "planning_cycles": self.cycles, "plan_p50_ms": round(self.plan_ms(50), 2), "plan_p99_ms": round(self.plan_ms(99), 2),
-            "origin": self.origin_source, "dialect": self.dialect,
+            "planner": self.planner_mode, "origin": self.origin_source, "dialect": self.dialect,
         }
 
 
 class MissionRunner:
-    """Flies ``legs_ne`` (W, 2) around ``fences`` (already in the vehicle's frame)."""
+    """Flies ``legs_ne`` (W, 2) around ``fences`` (already in the vehicle's frame).
+
+    ``leg_alts_m`` (W,) optional: each leg's altitude above home (m); a missing, non-finite or
+    non-positive entry means ``cfg.alt_m``. The runner owns its planner worker
+    (``self.planner``): started before takeoff, closed when :meth:`run` returns or raises.
+    """
 
     def __init__(self, vehicle: Vehicle, fences: FenceSet, legs_ne: np.ndarray, cfg: MissionConfig,
-                 flightlog: FlightLog | None = None, on_takeoff: Callable[[], None] | None = None) -> None:
+                 flightlog: FlightLog | None = None, on_takeoff: Callable[[], None] | None = None,
+                 leg_alts_m: Sequence[float | None] | None = None) -> None:
         self.vehicle = vehicle
         self.fences = fences
         self.legs = np.asarray(legs_ne, dtype=float).reshape(-1, 2)
         self.cfg = cfg
+        self.leg_alts_m = leg_altitudes(len(self.legs), leg_alts_m, cfg.alt_m)
         self.flog = flightlog or FlightLog(None)
         self.obstacles = ObstacleSet.from_fences(fences, margin_m=cfg.margin_m)
         self.bounds = fences.bounds
-        self.rng = np.random.default_rng(cfg.seed)
+        self.planner = PlannerWorker(self.obstacles, cfg.planner, self.bounds, cfg.seed, use_process=cfg.planner_process)
         self.result = MissionResult(legs=len(self.legs), dialect=vehicle.dialect.name, origin_source=vehicle.origin_source,
                                     time_scale=cfg.time_scale)
         self.stuck = StuckDetector(cfg.failsafe, clock=lambda: time.monotonic() * cfg.time_scale)
@@ -165,14 +194,12 @@ class MissionRunner:
             "start", dialect=v.dialect.name, origin=[v.frame.lat_deg, v.frame.lon_deg, v.frame.alt_m],
             origin_source=v.origin_source, setpoint_frame=v.setpoint_frame, zones=zones_json(self.fences),
             margin_m=self.cfg.margin_m, legs_ne=self.legs, start_ne=start, alt_m=self.cfg.alt_m,
-            rate_hz=self.cfg.rate_hz, planner=str(self.cfg.planner),
+            leg_alts_m=list(self.leg_alts_m), rate_hz=self.cfg.rate_hz, planner=str(self.cfg.planner),
         )
         remove = v.link.add_listener(self.watch.on_message)
-        # Planning runs in a worker thread; hand the GIL back to the event loop (the setpoint
-        # streamer) every 1 ms instead of 5 ms so a long numpy step cannot stall the stream.
-        old_switch = sys.getswitchinterval()
-        sys.setswitchinterval(min(old_switch, 0.001))
         try:
+            # Spawning takes ~0.5 s of the other core: start it now, it comes up during takeoff.
+            self.planner.start()
             async with asyncio.TaskGroup() as tg:
                 tasks = [
                     tg.create_task(v.stream_setpoints(self.cfg.rate_hz * self.cfg.time_scale), name="setpoint-streamer"),
@@ -198,7 +225,7 @@ class MissionRunner:
             await self._hold_on_interrupt()
             raise
         finally:
-            sys.setswitchinterval(old_switch)
+            self.planner.close()
             remove()
             self._finish()
         return self.result
@@ -235,20 +262,24 @@ class MissionRunner:
         r.setpoints_sent, r.setpoint_rate_hz = st.sent, st.rate_hz
         r.max_stream_gap_s = v.max_stream_gap_s
         r.link_counters = v.link.counters.as_dict()
+        r.planner_mode = self.planner.mode
         self.flog.write("end", **r.summary(), exit_code=r.exit_code, link=r.link_counters)
 
     async def _fly(self) -> None:
         v, cfg = self.vehicle, self.cfg
         self._t_start = time.monotonic()
-        self._event("takeoff", alt_m=cfg.alt_m)
-        await v.takeoff(cfg.alt_m, cfg.takeoff_timeout_s)
+        alt0 = self.leg_alts_m[0] if len(self.legs) else cfg.alt_m
+        self._event("takeoff", alt_m=alt0)
+        await v.takeoff(alt0, cfg.takeoff_timeout_s)
         self.watch.armed = True
         if self._on_takeoff:
             self._on_takeoff()
+        await self.planner.wait_ready()
+        self._event("planner", mode=self.planner.mode, pid=self.planner.pid, fallback=self.planner.fallback_reason)
         for i, goal in enumerate(self.legs):
             self._leg = i
-            self._event("leg", index=i, goal_ne=goal)
-            await self._fly_leg(goal)
+            self._event("leg", index=i, goal_ne=goal, alt_m=self.leg_alts_m[i])
+            await self._fly_leg(goal, self.leg_alts_m[i])
             self.result.legs_reached = i + 1
             self._event("leg_reached", index=i, goal_ne=goal)
         self.result.reached = True
@@ -267,9 +298,10 @@ class MissionRunner:
         while not self.vehicle.commanding:
             await asyncio.sleep(0.05)
 
-    async def _fly_leg(self, goal: np.ndarray) -> None:
+    async def _fly_leg(self, goal: np.ndarray, alt_m: float) -> None:
+        """Fly to ``goal`` (2,) at ``alt_m`` above home; returns within ``acceptance_m`` of it
+        horizontally and ``alt_acceptance_m`` vertically."""
         v, cfg = self.vehicle, self.cfg
-        planner = Planner(self.obstacles, goal, cfg.planner, self.bounds)
         previous: np.ndarray | None = None
         retries_left = cfg.failsafe.stuck_retries
         self.stuck.reset()
@@ -282,9 +314,19 @@ class MissionRunner:
             cur = v.position_ne()
             d = float(np.hypot(*(goal - cur)))
             if d <= cfg.acceptance_m:
-                return
+                if abs(v.altitude_m() - alt_m) <= cfg.alt_acceptance_m:
+                    return
+                # over the waypoint but not yet at its altitude: hold it there (if that short
+                # segment is clear, as every target must be) until the climb or descent ends
+                if v.commanding and self.step_is_clear(cur, goal):
+                    v.set_setpoint(goal, alt_m)
+                self.stuck.observe(d)
+                if self.stuck.stuck_reason() is not None:
+                    retries_left = await self._stuck(self.stuck.stuck_reason(), retries_left, alt_m)
+                await asyncio.sleep(period)
+                continue
             self.stuck.observe(d)
-            step = await asyncio.to_thread(planner.step, cur, previous, self.rng)
+            step = await self.planner.step(goal, cur, previous)
             self.result.plan_times_s.append(step.time_s)
             self.result.cycles += 1
             self._last_plan_s = step.time_s
@@ -297,13 +339,13 @@ class MissionRunner:
             else:
                 self.stuck.feasible(d)
                 if v.commanding:
-                    v.set_setpoint(step.next_ne, cfg.alt_m)
+                    v.set_setpoint(step.next_ne, alt_m)
                     self.result.targets_ne.append([float(x) for x in step.next_ne])
                     previous = cur
                     await self._wait_arrival(step.next_ne)
             reason = self.stuck.stuck_reason()
             if reason is not None:
-                retries_left = await self._stuck(reason, retries_left)
+                retries_left = await self._stuck(reason, retries_left, alt_m)
                 previous = None
             elif not ok:
                 await asyncio.sleep(period)
@@ -319,7 +361,7 @@ class MissionRunner:
                 self.flog.write("event", event="stale_target", target_ne=target)
                 return
 
-    async def _stuck(self, reason: str, retries_left: int) -> int:
+    async def _stuck(self, reason: str, retries_left: int, alt_m: float) -> int:
         v = self.vehicle
         self.watch.armed = False
         self._event("stuck", reason=reason, retries_left=retries_left)
@@ -329,7 +371,7 @@ class MissionRunner:
         if retries_left <= 0:
             raise PlanningStuck(f"{reason}; the vehicle is holding ({v.dialect.hold_mode})")
         await asyncio.sleep(self.cfg.failsafe.retry_wait_s / self.cfg.time_scale)
-        v.set_setpoint(v.position_ne(), self.cfg.alt_m)
+        v.set_setpoint(v.position_ne(), alt_m)
         v.commanding = True
         if v.dialect.is_px4:
             await asyncio.sleep(1.1 / self.cfg.time_scale)

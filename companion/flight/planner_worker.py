@@ -1,0 +1,172 @@
+"""Where the planning steps of a flight run: a worker process (default) or a worker thread.
+
+The event loop of the companion streams setpoints; a ``Planner.step`` is numpy work that holds
+the GIL in bursts of milliseconds, so run in a thread of the same process it stalls the stream
+(measured: up to ~110 ms on a loaded 2-core machine, more than PX4's 1 s offboard-loss timer at
+speedup 10 allows; docs/benchmarks.md "Loopback flight"). :class:`PlannerWorker` therefore runs
+the planner in **one spawned worker process** owned by the mission runner:
+
+- the process is started (``start``) before takeoff; its initializer builds the obstacle set,
+  config and bounds once, and its own ``numpy.random.Generator`` from the flight's seed;
+- each cycle sends only ``(goal, current, previous)`` — three (2,) arrays — and gets the
+  :class:`~companion.planning.planner.Step` back through ``loop.run_in_executor``;
+- ``close`` shuts it down (also on Ctrl-C and on errors: the runner calls it in ``finally``); the
+  worker ignores SIGINT, so a Ctrl-C on the terminal (sent to the whole process group) reaches
+  the companion, which holds the vehicle and then stops its worker — never the other way round.
+
+With ``use_process=False`` (or when the process cannot be started: a sandbox without
+``fork``/semaphores) the same steps run in a worker thread (``asyncio.to_thread``). Both ways
+draw from one generator per flight seeded with ``seed`` and build the same planner, so the same
+seed and the same inputs give the same sequence of steps in either mode.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import concurrent.futures
+import logging
+import multiprocessing
+import os
+import signal
+from concurrent.futures.process import BrokenProcessPool
+
+import numpy as np
+
+from companion.geo.obstacles import ObstacleSet
+from companion.planning.config import PlannerConfig
+from companion.planning.planner import Bounds, Planner, Step
+
+log = logging.getLogger(__name__)
+
+
+class _PlanState:
+    """The planner and generator of one flight, in whichever process runs the steps."""
+
+    def __init__(self, obstacles: ObstacleSet, config: PlannerConfig, bounds: Bounds | None, seed: int) -> None:
+        self.obstacles = obstacles
+        self.config = config
+        self.bounds = bounds
+        self.rng = np.random.default_rng(seed)
+        self._planner: Planner | None = None
+        self._goal: tuple[float, float] | None = None
+
+    def step(self, goal_ne: np.ndarray, current_ne: np.ndarray, previous_ne: np.ndarray | None) -> Step:
+        """One step towards ``goal_ne`` (2,) from ``current_ne`` (2,); ``previous_ne`` (2,) or None."""
+        key = (float(goal_ne[0]), float(goal_ne[1]))
+        if self._planner is None or self._goal != key:
+            self._planner = Planner(self.obstacles, np.asarray(key), self.config, self.bounds)
+            self._goal = key
+        return self._planner.step(current_ne, previous_ne, self.rng)
+
+
+#: The worker process's state (set by :func:`_init_worker`; one flight per process).
+_STATE: _PlanState | None = None
+
+
+def _init_worker(obstacles: ObstacleSet, config: PlannerConfig, bounds: Bounds | None, seed: int) -> None:
+    global _STATE
+    # The parent owns this process: a terminal Ctrl-C (SIGINT to the whole process group) is the
+    # parent's to handle — it holds the vehicle, then shuts this worker down.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _STATE = _PlanState(obstacles, config, bounds, seed)
+
+
+def _worker_pid() -> int:
+    return os.getpid()
+
+
+def _worker_step(goal_ne: np.ndarray, current_ne: np.ndarray, previous_ne: np.ndarray | None) -> Step:
+    assert _STATE is not None, "the planner worker was not initialised"
+    return _STATE.step(goal_ne, current_ne, previous_ne)
+
+
+class PlannerWorker:
+    """Runs the planning steps of one flight off the event loop (see the module docstring).
+
+    Use as ``async with PlannerWorker(...) as w: step = await w.step(goal, cur, prev)``, or call
+    :meth:`start` / :meth:`close` yourself (``close`` is idempotent and never raises).
+    """
+
+    def __init__(self, obstacles: ObstacleSet, config: PlannerConfig, bounds: Bounds | None, seed: int,
+                 use_process: bool = True, start_method: str = "spawn") -> None:
+        self._args = (obstacles, config, bounds, seed)
+        self.use_process = use_process
+        self.start_method = start_method
+        self._pool: concurrent.futures.ProcessPoolExecutor | None = None
+        self._ready: concurrent.futures.Future | None = None
+        self._local: _PlanState | None = None
+        self.pid: int | None = None
+        #: "process" or "thread": where the steps actually run (a failed start falls back).
+        self.mode = "process" if use_process else "thread"
+        self.fallback_reason: str | None = None
+
+    # ------------------------------------------------------------------ lifecycle
+    def start(self) -> None:
+        """Start the worker process (returns at once; spawning takes ~0.5 s of the other core).
+
+        The first :meth:`step` (or :meth:`wait_ready`) waits until it is up."""
+        if self._pool is not None or self.mode == "thread":
+            return
+        try:
+            ctx = multiprocessing.get_context(self.start_method)
+            self._pool = concurrent.futures.ProcessPoolExecutor(
+                max_workers=1, mp_context=ctx, initializer=_init_worker, initargs=self._args)
+            self._ready = self._pool.submit(_worker_pid)  # spawns the process now
+        except (OSError, ValueError, NotImplementedError, ImportError) as exc:
+            self._to_thread(f"cannot start a planner process ({type(exc).__name__}: {exc})")
+
+    async def wait_ready(self, timeout_s: float = 30.0) -> None:
+        """Wait until the worker process runs its initializer (no-op in thread mode)."""
+        self.start()
+        if self.mode == "thread" or self._ready is None:
+            return
+        try:
+            async with asyncio.timeout(timeout_s):
+                self.pid = await asyncio.wrap_future(self._ready)
+        except (BrokenProcessPool, OSError, TimeoutError) as exc:
+            self._to_thread(f"the planner process did not start ({type(exc).__name__}: {exc})")
+
+    def close(self) -> None:
+        """Stop the worker process and wait for it to exit (idempotent)."""
+        pool, self._pool = self._pool, None
+        if pool is not None:
+            try:
+                pool.shutdown(wait=True, cancel_futures=True)
+            except Exception as exc:  # noqa: BLE001 — cleanup must not mask the flight's own outcome
+                log.warning("planner worker shutdown: %s", exc)
+
+    async def __aenter__(self) -> "PlannerWorker":
+        self.start()
+        return self
+
+    async def __aexit__(self, *exc) -> None:
+        self.close()
+
+    def _to_thread(self, reason: str) -> None:
+        log.warning("%s; planning in a thread instead (setpoint gaps may grow)", reason)
+        self.fallback_reason = reason
+        self.mode = "thread"
+        self.close()
+
+    # ------------------------------------------------------------------ steps
+    async def step(self, goal_ne: np.ndarray, current_ne: np.ndarray, previous_ne: np.ndarray | None) -> Step:
+        """One planning step; ``goal_ne``, ``current_ne``, ``previous_ne`` are (2,) metres NED."""
+        goal = np.asarray(goal_ne, dtype=float).reshape(2)
+        cur = np.asarray(current_ne, dtype=float).reshape(2)
+        prev = None if previous_ne is None else np.asarray(previous_ne, dtype=float).reshape(2)
+        if self.mode == "process":
+            if self.pid is None:
+                await self.wait_ready()
+            if self.mode == "process" and self._pool is not None:
+                loop = asyncio.get_running_loop()
+                try:
+                    return await loop.run_in_executor(self._pool, _worker_step, goal, cur, prev)
+                except BrokenProcessPool as exc:
+                    # The generator's state died with the process: a fresh one keeps the vehicle
+                    # flying (determinism is lost for the rest of this flight; the log says why).
+                    self._to_thread(f"the planner process died ({exc})")
+                    obstacles, config, bounds, seed = self._args
+                    self._local = _PlanState(obstacles, config, bounds, seed + 1)
+        if self._local is None:
+            self._local = _PlanState(*self._args)
+        return await asyncio.to_thread(self._local.step, goal, cur, prev)
