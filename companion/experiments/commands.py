@@ -38,6 +38,8 @@ INVERSE_ITERS = 3
 #: Our cABC over the weights, and the fresh-seed re-measurement of each ω*.
 CABC_BEES, CABC_CYCLES = 6, 5
 VALIDATION_RUNS = 100
+#: "As good as" within 1 %: avgP's own noise over K = 30 runs is of that order (stdP/√K ≈ 0.2 %–2 %).
+NEAR_REL_TOL = 0.01
 
 #: The paper's §VI results: ω*, target, avgP, stdP (K = 30).
 PAPER_INVERSE = {"map1": (PAPER_OMEGA_STAR["map1"], 30, 108.0, 28.0), "map2": (PAPER_OMEGA_STAR["map2"], 22, 147.0, 53.0)}
@@ -193,14 +195,15 @@ def _run_inverse(map_path: str | None, runs: int | None, executor, setup: _Setup
     wall_all = time.perf_counter() - t_all
 
     cols = ("map", "method", "w1", "w2", "w3", "objective", "target", "avgP", "stdP", "runs", "runs to grid best",
-            "fresh target", "fresh avgP", "fresh stdP", "fresh runs")
+            "runs to grid best +1%", "fresh target", "fresh avgP", "fresh stdP", "fresh runs")
     table = report.Table("inverse: ω* = argmin avgP/(1+target) (eq. 11)", cols, tuple(summary_rows),
                          note=(f"K = {k} runs per weight vector, I = {INVERSE_ITERS}, M = 200, common random numbers; "
-                               f"objective +inf when no run reached the goal; 'fresh' = ω* re-measured on "
-                               f"{n_val} new seeds."))
+                               f"objective +inf when no run reached the goal; 'runs to grid best' = planner runs a "
+                               f"search spent before it first held a point as good as the grid's best (+1%: within "
+                               f"1 %, about the noise of avgP); 'fresh' = ω* re-measured on {n_val} new seeds."))
     report.print_table(report.Table(table.title, ("map", "method", "ω*", "objective", "target", "avgP", "stdP", "runs",
-                                                  "runs to grid best", "fresh target", "fresh avgP"),
-                                    tuple((r[0], r[1], "—" if math.isnan(r[2]) else _fmt_w(r[2:5]), *r[5:13]) for r in summary_rows),
+                                                  "runs to grid best", "… +1%", "fresh target", "fresh avgP"),
+                                    tuple((r[0], r[1], "—" if math.isnan(r[2]) else _fmt_w(r[2:5]), *r[5:14]) for r in summary_rows),
                                     note=table.note))
     md = (report.to_markdown(table) + f"\n{_footer(setup, wall_all, bar.total)}\n\n" + "\n".join(md_parts))
     written += report.write_text_files({setup.out / "inverse.md": md, setup.out / "inverse.csv": report.to_csv(table)})
@@ -216,12 +219,14 @@ def _inverse_outputs(sc: Scenario, grid: inv.WeightGrid, g: inv.SearchResult, c:
     for r, v in zip((g, c), vals):
         b = r.best
         reach = r.runs_to_reach(target_obj)
+        near = r.runs_to_reach(target_obj, NEAR_REL_TOL)
         w = b.weights if r.found else (math.nan,) * 3  # no ω*: every objective is +inf
         rows.append((name, r.method, *w, b.objective, *_stat_cells(b.stats)[:3], r.runs,
-                     "—" if reach is None else reach, v.target, v.avg_path_m, v.std_path_m, v.runs))
+                     "—" if reach is None else reach, "—" if near is None else near,
+                     v.target, v.avg_path_m, v.std_path_m, v.runs))
     if name in PAPER_INVERSE:
         w, t, p, sp = PAPER_INVERSE[name]
-        rows.append((name, "paper", *w, p / (1 + t), t, p, sp, math.nan, "—", math.nan, math.nan, math.nan, math.nan))
+        rows.append((name, "paper", *w, p / (1 + t), t, p, sp, math.nan, "—", "—", math.nan, math.nan, math.nan, math.nan))
 
     point_cols = ("w1", "w2", "w3", "objective", *STAT_COLUMNS)
     grid_tab = report.Table(f"inverse {name}: grid", point_cols,
@@ -247,9 +252,10 @@ def _inverse_outputs(sc: Scenario, grid: inv.WeightGrid, g: inv.SearchResult, c:
                f"ω* (cABC) = {_fmt_w(c.best.weights)}, objective {c.best.objective:.3g}."
                if g.found or c.found else
                "No weight vector reached the goal in any run: every objective is +inf and there is no ω* on this map.")
+    reach = [(c.runs_to_reach(target_obj, tol), g.runs_to_reach(target_obj, tol)) for tol in (1e-9, NEAR_REL_TOL)]
     md = (f"### inverse {name}\n\n{verdict} Grid: {g.runs} runs; cABC: {c.runs} runs"
-          + (f", first at least as good as the grid's best after {c.runs_to_reach(target_obj)} runs"
-             if c.runs_to_reach(target_obj) else "")
+          + "".join(f"; {what}: cABC after {rc if rc else 'never (in its budget)'}, the grid (in scan order) after {rg} runs"
+                    for (rc, rg), what in zip(reach, ("as good as the grid's best", "within 1 %")) if rg)
           + f". {name} took {wall_s:.1f} s.\n\n![heat map]({figs[0].name})\n![path]({figs[1].name})\n")
     return rows, [*files, *figs], md
 
