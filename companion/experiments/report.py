@@ -217,7 +217,8 @@ def plot_heatmap(w1: Sequence[float], w2: Sequence[float], w3: Sequence[float], 
         ax.set_xticks(range(len(w1)), [f"{x:g}" for x in w1], fontsize=7)
         ax.set_yticks(range(len(w2)), [f"{x:g}" for x in w2], fontsize=7)
         ax.set_xlabel("ω1")
-        ax.set_ylabel("ω2")
+        if c == 0:
+            ax.set_ylabel("ω2")
         ax.set_title(f"ω3 = {w3[c]:g}", fontsize=9)
         for i in range(len(w1)):
             for j in range(len(w2)):
