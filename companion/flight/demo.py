@@ -11,10 +11,13 @@ over the fences. Exit code 0 only if the goal was reached with no breach.
 from __future__ import annotations
 
 import asyncio
+import concurrent.futures
+import contextlib
 import json
 import logging
 import sys
 import tempfile
+import threading
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -52,6 +55,69 @@ class DemoResult:
         if self.ok:
             return EXIT_OK
         return self.flight.exit_code if self.flight.exit_code not in (EXIT_OK,) else EXIT_FAILED
+
+
+@contextlib.asynccontextmanager
+async def vehicle_in_thread(cfg):
+    """A :class:`sim.MockVehicle` on its own event loop in its own thread; yields
+    ``(vehicle, run_there)`` where ``run_there(coro)`` runs a coroutine on the vehicle's loop
+    (fault injection) and returns an awaitable for its result.
+
+    The mock vehicle is "the other computer": its physics catch-up after a stalled scheduler
+    (1.2 s of simulated time at speedup 10 after a 120 ms stall) would otherwise run as one long
+    callback on the companion's loop and hold up the setpoint stream it is judging. In its own
+    thread it only contends for the GIL, which Python hands over every switch interval (5 ms).
+    """
+    from sim import MockVehicle
+
+    started: concurrent.futures.Future = concurrent.futures.Future()
+    stop: dict = {}
+
+    async def main() -> None:
+        try:
+            async with MockVehicle(cfg) as v:
+                loop = asyncio.get_running_loop()
+                stopped = asyncio.Event()
+                stop["set"] = lambda: loop.call_soon_threadsafe(stopped.set)
+                started.set_result((v, loop))
+                await stopped.wait()
+        except BaseException as exc:
+            if not started.done():
+                started.set_exception(exc)
+            raise
+
+    errors: list[BaseException] = []
+
+    def target() -> None:
+        try:
+            asyncio.run(main())
+        except BaseException as exc:  # noqa: BLE001 — handed to the owner below
+            errors.append(exc)
+
+    th = threading.Thread(target=target, name="mock-vehicle", daemon=True)
+    th.start()
+    try:
+        v, vloop = await asyncio.wrap_future(started)
+
+        def run_there(coro):
+            return asyncio.wrap_future(asyncio.run_coroutine_threadsafe(coro, vloop))
+
+        yield v, run_there
+    finally:
+        if "set" in stop:
+            stop["set"]()
+        await asyncio.to_thread(th.join, 30.0)
+    if errors and not isinstance(errors[0], (KeyboardInterrupt, SystemExit)):
+        raise errors[0]
+
+
+@contextlib.asynccontextmanager
+async def vehicle_in_loop(cfg):
+    """The mock vehicle on the caller's own event loop (``run_there`` runs coroutines right there)."""
+    from sim import MockVehicle
+
+    async with MockVehicle(cfg) as v:
+        yield v, (lambda coro: coro)
 
 
 def place_map(path: str | Path) -> tuple[FenceSet, LocalFrame, np.ndarray, np.ndarray, dict | None]:
@@ -93,14 +159,16 @@ async def run_demo(map_path: str | Path = "geofences/map1.json", dialect: str = 
                    out: str | Path | None = None, log_path: str | Path | None = None, status: bool = False,
                    seed: int = 0, alt_m: float = 10.0, mission_cfg: MissionConfig | None = None,
                    vehicle_overrides: dict | None = None, fences_from_vehicle: bool = False,
-                   fly_overrides: dict | None = None, during=None) -> DemoResult:
+                   fly_overrides: dict | None = None, during=None, vehicle_thread: bool = True) -> DemoResult:
     """Fly ``map_path`` against an in-process mock vehicle.
 
     ``vehicle_overrides`` / ``fly_overrides`` replace fields of the VehicleConfig / FlyOptions
     (fault injection, signing keys, missions); ``during(vehicle)`` is an optional coroutine run
-    beside the flight (tests use it to inject faults mid-flight) and cancelled when it ends.
+    beside the flight on the vehicle's own loop (tests use it to inject faults mid-flight) and
+    cancelled when it ends. With ``vehicle_thread`` (default) the vehicle runs on its own event
+    loop in a thread (:func:`vehicle_in_thread`), else on the companion's loop.
     """
-    from sim import MockVehicle, VehicleConfig
+    from sim import VehicleConfig
 
     fs, anchor, start, goal, scenario = place_map(map_path)
     lat, lon = anchor.to_geodetic(start[None])
@@ -115,7 +183,7 @@ async def run_demo(map_path: str | Path = "geofences/map1.json", dialect: str = 
         cfg = VehicleConfig(dialect=dialect, sysid=1, home=(home[0], home[1], home[2], 0.0), speedup=speedup,
                             out=None, listen=("127.0.0.1", 0), fences_path=str(vfences),
                             **(vehicle_overrides or {}))
-        async with MockVehicle(cfg) as v:
+        async with (vehicle_in_thread if vehicle_thread else vehicle_in_loop)(cfg) as (v, run_there):
             host, port = v.listen_address[:2]
             opts = FlyOptions(connect=f"udpout:{host}:{port}", goal=(float(glat[0]), float(glon[0])),
                               mission_cfg=mission_cfg, log_path=None if log_path is None else str(log_path),
@@ -126,7 +194,7 @@ async def run_demo(map_path: str | Path = "geofences/map1.json", dialect: str = 
                     opts = replace(opts, goal=None)
             preloaded = None if (opts.fences_from_vehicle or opts.fences) else fs
             async with asyncio.TaskGroup() as tg:
-                side = tg.create_task(during(v), name="demo-during") if during is not None else None
+                side = tg.create_task(_beside(run_there, during, v), name="demo-during") if during is not None else None
                 try:
                     result = await fly_async(opts, fences=preloaded)
                 finally:
@@ -146,6 +214,16 @@ async def run_demo(map_path: str | Path = "geofences/map1.json", dialect: str = 
                          title=f"beeline demo — {Path(map_path).name}, {dialect}: "
                                f"{'reached' if result.reached else 'NOT reached'}, {breaches} breaches")
     return DemoResult(result, breaches, track, png, home)
+
+
+async def _beside(run_there, during, v) -> None:
+    """Run ``during(v)`` on the vehicle's loop; cancelling this cancels it there too."""
+    fut = run_there(during(v))
+    try:
+        await fut
+    except asyncio.CancelledError:
+        fut.cancel()
+        raise
 
 
 def demo_command(map: str = "geofences/map1.json", dialect: str = "ardupilot", speedup: float = 10.0,

@@ -37,7 +37,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 from companion.flight import transfer
 from companion.flight.dialects import ARDUPILOT, Dialect, dialect_for_autopilot
-from companion.flight.errors import CommandRejected, CommandTimeout, NotReady, SigningRefused
+from companion.flight.errors import CommandRejected, CommandTimeout, ModeChangedByPilot, NotReady, SigningRefused
 from companion.geo.frames import LocalFrame
 from companion.mavlink.errors import LinkTimeout
 from companion.mavlink.link import Link
@@ -419,8 +419,12 @@ class Vehicle:
             await self.arm()
             await self.command(mav2.MAV_CMD_NAV_TAKEOFF, p7=float(alt_m))
             self.set_setpoint(here, alt_m)
-        await self.wait_until(lambda: self.altitude_m() >= 0.9 * alt_m or not self.state.armed, timeout_s,
-                              f"climb to {alt_m:g} m")
+        guided = self.dialect.guided_mode
+        await self.wait_until(lambda: self.altitude_m() >= 0.9 * alt_m or not self.state.armed or self.state.mode != guided,
+                              timeout_s, f"climb to {alt_m:g} m")
+        if self.state.armed and self.state.mode != guided:  # the pilot or a failsafe took it mid-climb
+            self.commanding = False
+            raise ModeChangedByPilot(self.state.mode, guided)
         if not self.state.armed:
             raise NotReady(f"the vehicle disarmed during takeoff ({self.latest_statustext() or 'no reason given'})")
         self.commanding = True
