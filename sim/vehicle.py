@@ -794,9 +794,18 @@ class MockVehicle:
             return LANDED_LANDING
         return LANDED_IN_AIR
 
-    def _capture_hold(self) -> None:
+    def _capture_hold(self, stopping_point: bool = False) -> None:
+        """Hold here, or (stopping_point) where braking at the acceleration limit ends, as LOITER/BRAKE do."""
         pm = self._pm
-        self._hold_point = (pm.north_m, pm.east_m, pm.down_m)
+        if not stopping_point or pm.on_ground:
+            self._hold_point = (pm.north_m, pm.east_m, pm.down_m)
+            return
+        lim = self._limits
+        k_h = 1.0 / (2.0 * lim.max_accel_h_mps2)
+        k_v = 1.0 / (2.0 * lim.max_accel_v_mps2)
+        sp_h = math.hypot(pm.vn_mps, pm.ve_mps)
+        d = pm.down_m + pm.vd_mps * abs(pm.vd_mps) * k_v
+        self._hold_point = (pm.north_m + pm.vn_mps * sp_h * k_h, pm.east_m + pm.ve_mps * sp_h * k_h, min(d, 0.0))
 
     def _set_mode(self, mode: str, reason: str = "") -> None:
         if mode == self._mode:
@@ -804,17 +813,10 @@ class MockVehicle:
         old = self._mode
         self._mode = mode
         beh = self.dialect.behaviour(mode)
-        self._capture_hold()
-        if beh != TAKEOFF and not (beh == GUIDED and self._target is not None and self._target.kind == "takeoff"):
-            if beh not in (GUIDED, MISSION):
-                self._takeoff_alt_m = None
+        self._capture_hold(stopping_point=True)
+        self._takeoff_alt_m = None  # a takeoff belongs to the mode that started it
         if beh == GUIDED:
-            if self.dialect.is_px4:
-                self._target = self._offboard_sp
-                self._takeoff_alt_m = None
-            else:
-                self._target = None
-                self._takeoff_alt_m = None
+            self._target = self._offboard_sp if self.dialect.is_px4 else None
         if beh == RTL:
             self._rtl_phase = 0
             if self.dialect.is_px4:
@@ -1093,7 +1095,9 @@ class MockVehicle:
     def _handle(self, msg: Any, src: tuple[int, int]) -> None:
         t = msg.get_type()
         target_sys = getattr(msg, "target_system", None)
-        if target_sys is not None and target_sys not in (0, self.config.sysid) and t != "HEARTBEAT":
+        target_comp = getattr(msg, "target_component", None)
+        if t != "HEARTBEAT" and ((target_sys is not None and target_sys not in (0, self.config.sysid)) or
+                                 (target_comp is not None and target_comp not in (0, self.config.compid))):
             self.counters["rx_not_for_us"] += 1
             return
         handler = self._handlers.get(t)
@@ -1180,10 +1184,6 @@ class MockVehicle:
             return MAV_RESULT_TEMPORARILY_REJECTED
         if beh == MISSION and not self._mission_items():
             return MAV_RESULT_DENIED if self.dialect.is_px4 else MAV_RESULT_FAILED
-        if beh == TAKEOFF:
-            if not self._armed:
-                pass
-            self._takeoff_alt_m = self.params.get("MIS_TAKEOFF_ALT", 2.5)
         if beh == MISSION:
             self._mission_idx = 0
         self._set_mode(mode, reason="command")
@@ -1276,8 +1276,10 @@ class MockVehicle:
 
     # ---- commands -----------------------------------------------------------------------
     def _on_command_long(self, msg: Any, src: tuple[int, int]) -> None:
+        # COMMAND_LONG positions: PX4 reads param7 as AMSL, ArduPilot maps COMMAND_LONG to GLOBAL_RELATIVE_ALT
+        frame = M.MAV_FRAME_GLOBAL if self.dialect.is_px4 else M.MAV_FRAME_GLOBAL_RELATIVE_ALT
         self._command(src, msg.command, msg.param1, msg.param2, msg.param3, msg.param4,
-                      msg.param5, msg.param6, msg.param7, is_int=False, frame=M.MAV_FRAME_GLOBAL_RELATIVE_ALT)
+                      msg.param5, msg.param6, msg.param7, is_int=False, frame=frame)
 
     def _on_command_int(self, msg: Any, src: tuple[int, int]) -> None:
         self._command(src, msg.command, msg.param1, msg.param2, msg.param3, msg.param4,
@@ -1379,10 +1381,7 @@ class MockVehicle:
         pm = self._pm
         if px4:
             if math.isfinite(p7):
-                alt = p7 - self.origin.alt_m if frame in (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT) \
-                    or frame == M.MAV_FRAME_GLOBAL_RELATIVE_ALT else p7
-                if frame == M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT:
-                    alt = p7
+                alt = p7 - self.origin.alt_m if frame in (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT) else p7
             else:
                 alt = self.params.get("MIS_TAKEOFF_ALT", 2.5)
             if not self._armed:

@@ -90,7 +90,7 @@ def test_px4_inclusion_exit_counted_and_uploaded_fence_replaces_geometry(threade
     assert c.command(MAV.MAV_CMD_NAV_TAKEOFF, *[float("nan")] * 7) == 0
     v.wait_until_blocking(lambda s: s.mode == "AUTO.LOITER" and s.rel_alt_m > 2.0, 20)
     lat, lon = v.origin.to_latlon(30.0, 0.0)
-    r = c.command(MAV.MAV_CMD_DO_REPOSITION, -1, 1, 0, float("nan"), lat, lon, 3.0)
+    r = c.command(MAV.MAV_CMD_DO_REPOSITION, -1, 1, 0, float("nan"), lat, lon, v.origin.alt_m + 3.0)  # PX4: AMSL
     assert r == 0, v.state
     s = v.wait_until_blocking(lambda s: s.breach_count == 1, 20)
     s = v.wait_until_blocking(lambda s: s.mode == "AUTO.RTL", 5)
@@ -116,7 +116,8 @@ def test_signing_required(threaded_vehicle, tmp_path):
         assert v.state.mode == "STABILIZE" and v.counters["rx_unsigned_rejected"] >= 3
         signed.mav.command_long_send(1, 1, MAV.MAV_CMD_DO_SET_MODE, 0, 1, 4, 0, 0, 0, 0, 0)
         ack = signed.recv_match(type="COMMAND_ACK", blocking=True, timeout=3)
-        assert ack is not None and ack.result == 0 and ack.target_system == 254
+        assert ack is not None and ack.result == 0 and ack.target_system == 254, (ack, v.counters, v.state.mode,
+                                                                                  v._rx.signing.__dict__)
         v.wait_until_blocking(lambda s: s.mode == "GUIDED", 5)
         # a frame signed with the wrong key is rejected too
         wrong = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=253)
