@@ -18,7 +18,7 @@ import logging
 import sys
 import tempfile
 import threading
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -45,6 +45,8 @@ class DemoResult:
     track_ne: np.ndarray
     png: Path | None
     home: tuple[float, float, float]
+    #: (K, 3) the vehicle's true track, north, east, down (m) from its home.
+    track_ned: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
 
     @property
     def ok(self) -> bool:
@@ -202,7 +204,8 @@ async def run_demo(map_path: str | Path = "geofences/map1.json", dialect: str = 
                         side.cancel()
             await asyncio.sleep(0.2)
             breaches = int(v.breach_count)
-            track = np.array([(n, e) for (_t, n, e, _d) in v.track], dtype=float).reshape(-1, 2)
+            track_ned = np.array([(n, e, d) for (_t, n, e, d) in v.track], dtype=float).reshape(-1, 3)
+            track = track_ned[:, :2]
     png = None
     if out is not None:
         # The vehicle's frame is its home; draw the zones there.
@@ -213,7 +216,7 @@ async def run_demo(map_path: str | Path = "geofences/map1.json", dialect: str = 
                          start_ne=zfs.start_ne,
                          title=f"beeline demo — {Path(map_path).name}, {dialect}: "
                                f"{'reached' if result.reached else 'NOT reached'}, {breaches} breaches")
-    return DemoResult(result, breaches, track, png, home)
+    return DemoResult(result, breaches, track, png, home, track_ned)
 
 
 async def _beside(run_there, during, v) -> None:

@@ -156,6 +156,33 @@ async def test_three_waypoint_mission_from_vehicle_is_flown_in_order(map1):
     assert res.breaches == 0
 
 
+async def test_mission_file_waypoints_are_flown_at_their_own_altitudes(map1, tmp_path):
+    from companion.geo.fences import FenceSet
+    from companion.geo.formats import save_fences
+
+    fs, anchor, start, goal, _ = place_map(map1)
+    wps_local = np.array([[25.0, 25.0], [60.0, 15.0], goal])
+    alts = (6.0, 18.0, 12.0)
+    plan = tmp_path / "mission.plan"
+    save_fences(FenceSet(frame=anchor, waypoints_ne=wps_local, altitudes_m=alts), plan)
+    res = await run_demo(map1, "px4", speedup("px4"), mission_cfg=mission_cfg("px4"),
+                         fly_overrides={"mission": str(plan)})
+    assert res.flight.reached, res.flight.reason
+    assert res.flight.legs_reached == 3 and res.breaches == 0
+    assert [e["alt_m"] for e in res.flight.events if e["event"] == "leg"] == list(alts)
+    assert [e["alt_m"] for e in res.flight.events if e["event"] == "takeoff"] == [alts[0]]
+    # the true track passes over each waypoint, in order, at that waypoint's altitude
+    wps = LocalFrame(*res.home).to_local(*anchor.to_geodetic(wps_local))
+    ned = res.track_ned
+    passes = []
+    for w, alt in zip(wps, alts):
+        near = np.flatnonzero(np.hypot(*(ned[:, :2] - w).T) < 1.5)
+        assert len(near), f"never within 1.5 m of {w}"
+        passes.append(int(near[0]))
+        assert np.any(np.abs(-ned[near, 2] - alt) < 1.5), (alt, -ned[near, 2].min(), -ned[near, 2].max())
+    assert passes == sorted(passes)
+
+
 async def test_twenty_percent_packet_loss_still_arrives(map1):
     res = await run_demo(map1, "px4", PX4_SPEEDUP, mission_cfg=mission_cfg("px4"), vehicle_overrides={"loss": 0.2, "seed": 3})
     assert res.flight.reached, res.flight.reason
