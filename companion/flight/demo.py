@@ -161,14 +161,15 @@ async def run_demo(map_path: str | Path = "geofences/map1.json", dialect: str = 
                    out: str | Path | None = None, log_path: str | Path | None = None, status: bool = False,
                    seed: int = 0, alt_m: float = 10.0, mission_cfg: MissionConfig | None = None,
                    vehicle_overrides: dict | None = None, fences_from_vehicle: bool = False,
-                   fly_overrides: dict | None = None, during=None, vehicle_thread: bool = True) -> DemoResult:
+                   fly_overrides: dict | None = None, during=None, vehicle_thread: bool = False) -> DemoResult:
     """Fly ``map_path`` against an in-process mock vehicle.
 
     ``vehicle_overrides`` / ``fly_overrides`` replace fields of the VehicleConfig / FlyOptions
     (fault injection, signing keys, missions); ``during(vehicle)`` is an optional coroutine run
     beside the flight on the vehicle's own loop (tests use it to inject faults mid-flight) and
-    cancelled when it ends. With ``vehicle_thread`` (default) the vehicle runs on its own event
-    loop in a thread (:func:`vehicle_in_thread`), else on the companion's loop.
+    cancelled when it ends. The vehicle runs on the companion's loop, or with ``vehicle_thread``
+    on its own loop in a thread (:func:`vehicle_in_thread`). Not the default: the vehicle still
+    sees its own scheduling stalls as setpoint gaps (see docs/benchmarks.md, "Loopback flight").
     """
     from sim import VehicleConfig
 
