@@ -8,9 +8,11 @@ from typing import Literal
 
 from companion.errors import ConfigError
 
-Profile = Literal["paper", "safe"]
+Profile = Literal["paper", "safe", "memory", "guided"]
 DistanceMode = Literal["ray", "exact"]
-PROFILES: tuple[str, ...] = ("paper", "safe")
+Sensing = Literal["region", "known"]
+PROFILES: tuple[str, ...] = ("paper", "safe", "memory", "guided")
+SENSING: tuple[str, ...] = ("region", "known")
 
 
 @dataclass(frozen=True, slots=True)
@@ -26,7 +28,15 @@ class PlannerConfig:
     distance    "ray": d_j of eq. 2 by four axis-parallel rays (the paper); "exact": Euclidean.
     margin_m    safety margin inflating every zone (0 for the paper's experiments).
     profile     "paper": only candidate points are checked (eq. 6); "safe": the straight segment
-                from the current position must be clear too, and is never emitted otherwise.
+                from the current position must be clear too, and is never emitted otherwise;
+                "memory": safe + a learned goal term over the visited positions (LRTA*-style,
+                planning/memory.py); "guided": safe + f1 replaced by the cost-to-go over the
+                obstacles known so far (planning/costtogo.py). See docs/algorithm.md.
+    sensing     "region" (the paper): an obstacle is known once it intersects the sensing square,
+                and stays known; "known": every fence is known in advance. Only the goal terms
+                of `memory`/`guided` use knowledge beyond the region, so `paper`/`safe` plan the
+                same either way.
+    adaptive    weights set per step by rules (planning/adaptive.py; the paper's conclusion 4).
     """
 
     bees: int = 40
@@ -38,6 +48,8 @@ class PlannerConfig:
     distance: DistanceMode = "ray"
     margin_m: float = 0.0
     profile: Profile = "paper"
+    sensing: Sensing = "region"
+    adaptive: bool = False
 
     def __post_init__(self) -> None:
         if not isinstance(self.bees, int) or self.bees < 2:
@@ -62,6 +74,10 @@ class PlannerConfig:
             raise ConfigError(f"margin must be a finite number >= 0 m, got {self.margin_m!r}")
         if self.profile not in PROFILES:
             raise ConfigError(f"profile must be one of {', '.join(PROFILES)}, got {self.profile!r}")
+        if self.sensing not in SENSING:
+            raise ConfigError(f"sensing must be one of {', '.join(SENSING)}, got {self.sensing!r}")
+        if not isinstance(self.adaptive, bool):
+            raise ConfigError(f"adaptive must be true or false, got {self.adaptive!r}")
 
     @property
     def scout_limit(self) -> int:
@@ -70,3 +86,9 @@ class PlannerConfig:
     @property
     def checks_segments(self) -> bool:
         return self.profile != "paper"
+
+    @property
+    def extended(self) -> bool:
+        """True when the step needs more than the paper's memoryless Φ (memory, guidance or
+        adaptive weights); `paper`/`safe` without adaptive weights run the original code."""
+        return self.profile in ("memory", "guided") or self.adaptive

@@ -4,6 +4,7 @@ functions of a candidate population (N, 2), plus the constraint count of eq. 6."
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -55,9 +56,19 @@ class StepProblem:
     weights: tuple[float, float, float]
     distance: str = "ray"
     check_segments: bool = False
+    goal_term: Callable[[np.ndarray], np.ndarray] | None = None
+    segment_clear: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
+    step_weight: float = 0.0
 
     def evaluate(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Candidates (N, 2) -> (Φ (N,), violations (N,) int). Pure: no state, no randomness."""
+        """Candidates (N, 2) -> (Φ (N,), violations (N,) int). Pure: no state, no randomness.
+
+        ``goal_term`` (N, 2) -> (N,) replaces f1 (the `memory`/`guided` profiles), evaluated on
+        the feasible candidates only (infeasible ones get f1: Deb's rules never compare their Φ),
+        plus ``step_weight``·|x − x_k|; ``segment_clear(current, x)`` -> (N,) bool replaces the
+        segment check (a faster exact test; a blocked segment counts one violation more)."""
+        if self.goal_term is not None or self.segment_clear is not None:
+            return self._evaluate_extended(x)
         w1, w2, w3 = self.weights
         phi = w1 * f1_goal_distance(x, self.goal)
         obs = self.obstacles
@@ -69,4 +80,30 @@ class StepProblem:
             phi += w3 * f3_turn_angle(x, self.current, self.previous)
         if self.check_segments:
             viol = obs.segment_violations(self.current, x)
+        return phi, viol
+
+    def _evaluate_extended(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        w1, w2, w3 = self.weights
+        obs = self.obstacles
+        need_d = w2 != 0.0 and obs.count > 0
+        d, viol = obs.point_query(x, self.box, self.distance if need_d else None)
+        if self.check_segments:
+            if self.segment_clear is not None:
+                viol = viol + ~self.segment_clear(self.current, x)
+            else:
+                viol = obs.segment_violations(self.current, x)
+        if self.goal_term is None:
+            phi = w1 * f1_goal_distance(x, self.goal)
+        else:
+            g = f1_goal_distance(x, self.goal)
+            ok = viol == 0
+            if ok.any():
+                g[ok] = self.goal_term(x[ok])
+            if self.step_weight:
+                g += self.step_weight * np.hypot(x[:, 0] - self.current[0], x[:, 1] - self.current[1])
+            phi = w1 * g
+        if need_d:
+            phi += w2 * f2_pushback(d)
+        if w3 != 0.0:
+            phi += w3 * f3_turn_angle(x, self.current, self.previous)
         return phi, viol

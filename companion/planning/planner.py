@@ -5,6 +5,11 @@ the square sensing region around the agent, seeing only the obstacles that inter
 vehicle's measured position); :func:`plan_path` repeats steps offline until the goal or M steps.
 Profiles (SPEC §4): ``paper`` checks candidate points only (eq. 6); ``safe`` also requires the
 straight segment from the current position to be clear and never emits a step that is not.
+``memory`` and ``guided`` (issue 6) check segments like ``safe`` and replace f1 by a goal term
+that remembers (planning/memory.py) or plans over the obstacles known so far
+(planning/costtogo.py); adaptive weights (planning/adaptive.py) are open to every profile.
+Those keep per-path state inside the :class:`Planner` (known obstacles, visited positions,
+progress), so one Planner serves one leg; it stays picklable.
 """
 
 from __future__ import annotations
@@ -76,6 +81,7 @@ class Planner:
         self.goal = np.asarray(goal_ne, dtype=float).reshape(2)
         self.config = config
         self.bounds = None if bounds is None else np.asarray(bounds, dtype=float)
+        self._ext = _Extended(self) if config.extended else None
 
     def region(self, current: np.ndarray) -> np.ndarray:
         """R_k: the square of side ``region_m`` centred on ``current``, clipped to the bounds."""
@@ -95,6 +101,8 @@ class Planner:
         """One region-limited cABC step from ``current_ne`` (2,); ``previous_ne`` feeds f3."""
         if rng is None:
             raise ValueError("pass a numpy.random.Generator: the planner has no hidden randomness")
+        if self._ext is not None:
+            return self._ext.step(current_ne, previous_ne, rng)
         t0 = time.perf_counter()
         cfg = self.config
         current = np.asarray(current_ne, dtype=float).reshape(2)
@@ -110,6 +118,78 @@ class Planner:
         if not res.feasible_found:
             return Step(current.copy(), False, False, float("nan"), res.evaluations, obs.count, dt, "no feasible candidate in the region")
         return Step(res.x, False, True, res.phi, res.evaluations, obs.count, dt)
+
+
+STEP_WEIGHT = 0.9  # `guided`: Φ's goal term is h(x) + 0.9·|x − x_k| (see docs/algorithm.md)
+
+
+class _Extended:
+    """Per-path state and the step of the `memory` / `guided` profiles and adaptive weights."""
+
+    def __init__(self, planner: Planner) -> None:
+        from companion.planning.costtogo import CostToGo
+        from companion.planning.memory import KnownObstacles, VisitMemory
+        from companion.planning.visibility import SegmentTester
+
+        cfg = planner.config
+        self.planner = planner
+        self.known = KnownObstacles(planner.obstacles, cfg.sensing)
+        self.cost = CostToGo(planner.goal, None if planner.bounds is None else tuple(planner.bounds)) if cfg.profile == "guided" else None
+        if self.cost is not None and cfg.sensing == "known":
+            self.cost.update(self.known.set)
+        self.memory = VisitMemory(planner.goal, cfg.region_m) if cfg.profile == "memory" else None
+        self.tester = SegmentTester(planner.obstacles)
+        self._tester_cls = SegmentTester
+        self.history: list[float] = []
+
+    def goal_term(self, x: np.ndarray) -> np.ndarray:
+        if self.cost is not None:
+            return self.cost(x)
+        if self.memory is not None:
+            return self.memory(x)
+        return np.hypot(x[:, 0] - self.planner.goal[0], x[:, 1] - self.planner.goal[1])
+
+    def step(self, current_ne, previous_ne, rng: np.random.Generator) -> Step:
+        from companion.planning.adaptive import adapt, stalled_steps
+
+        p = self.planner
+        t0 = time.perf_counter()
+        cfg = p.config
+        current = np.asarray(current_ne, dtype=float).reshape(2)
+        previous = None if previous_ne is None else np.asarray(previous_ne, dtype=float).reshape(2)
+        box = p.region(current)
+        obs = p.obstacles.visible(box)
+        if self.known.sense(box) and self.cost is not None:
+            self.cost.update(self.known.set)
+        goal_in = bool(box[0] <= p.goal[0] <= box[2] and box[1] <= p.goal[1] <= box[3])
+        if goal_in:
+            ok = self.tester.clear(current, p.goal[None])[0] if cfg.checks_segments else obs.point_violations(p.goal[None])[0] == 0
+            if ok:
+                return Step(p.goal.copy(), True, True, 0.0, 0, obs.count, time.perf_counter() - t0, "goal in region")
+        if self.cost is not None:
+            self.cost.prepare(box, obs)
+        here = float(self.goal_term(current[None])[0])
+        self.history.append(here)
+        weights = cfg.weights
+        if cfg.adaptive:
+            clearance = float(np.min(obs.distances(current[None]))) - obs.margin_m if obs.count else float("inf")
+            weights = adapt(cfg.weights, clearance, stalled_steps(self.history, cfg.region_m), cfg.region_m)
+            if weights[0] == 0.0 and weights[1] == 0.0 and weights[2] == 0.0:
+                weights = cfg.weights
+        extended = cfg.profile in ("memory", "guided")
+        problem = StepProblem(
+            current, previous, p.goal, box, obs, weights, cfg.distance, cfg.checks_segments,
+            goal_term=self.goal_term if extended else None,
+            segment_clear=self._tester_cls(obs).clear if cfg.checks_segments else None,
+            step_weight=STEP_WEIGHT if cfg.profile == "guided" else 0.0,
+        )
+        res = cabc_minimise(problem.evaluate, box[:2], box[2:], cfg.bees, cfg.iters, rng, cfg.scout_limit)
+        dt = time.perf_counter() - t0
+        if not res.feasible_found:
+            return Step(current.copy(), False, False, float("nan"), res.evaluations, obs.count, dt, "no feasible candidate in the region")
+        if self.memory is not None:
+            self.memory.visit(current)
+        return Step(res.x, False, True, res.phi, res.evaluations, obs.count, time.perf_counter() - t0)
 
 
 def check_scenario(obstacles: ObstacleSet, start, goal, bounds: Bounds | None = None) -> None:

@@ -1,0 +1,114 @@
+"""The `guided` profile's goal term: the cost-to-go to the goal over the obstacles known so far.
+
+h(x) = shortest collision-free distance from x to the goal on the visibility graph of the
+known inflated obstacles (:class:`~companion.planning.visibility.GoalGraph`), unknown space
+assumed free. With nothing known it is exactly the paper's f1 = |x − x_G| (eq. 1). The graph is
+rebuilt only when a new obstacle becomes known.
+
+Per step, h is tabulated once on a lattice over the sensing region (spacing region/20) from
+the nodes that can matter there, and candidates read it by bilinear interpolation; a
+candidate whose lattice cell touches an obstacle (a lattice corner with no visible node) is
+evaluated exactly instead. h is 1-Lipschitz, so the interpolation error stays far below a
+step's length.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from companion.geo.obstacles import ObstacleSet
+from companion.planning.objective import f1_goal_distance
+from companion.planning.visibility import GoalGraph
+
+_CELLS = 16  # lattice cells per region side
+_UNREACHED = 1e6  # Φ offset for a point from which no known route reaches the goal
+
+
+class CostToGo:
+    """h over a changing set of known obstacles; ``update`` when the set grows, ``prepare``
+    once per step for the region ``box``, then call on candidates (N, 2) -> (N,)."""
+
+    def __init__(self, goal, bounds=None) -> None:
+        self.goal = np.asarray(goal, dtype=float).reshape(2)
+        self.bounds = bounds
+        self.graph: GoalGraph | None = None
+        self.builds = 0
+        self._grid = None
+
+    def update(self, known: ObstacleSet) -> None:
+        """Rebuild the graph over ``known`` (all obstacles known so far)."""
+        self.graph = GoalGraph.build(known, self.goal, self.bounds) if known.count or known.has_inclusion else None
+        self.builds += 1
+        self._grid = None
+
+    @property
+    def trivial(self) -> bool:
+        return self.graph is None
+
+    def exact(self, x: np.ndarray) -> np.ndarray:
+        """Exact h at points (N, 2) (``inf`` where no known route exists)."""
+        if self.graph is None:
+            return f1_goal_distance(x, self.goal)
+        return self.graph.cost(x)
+
+    def prepare(self, box: np.ndarray, local: ObstacleSet | None = None) -> None:
+        """Tabulate h on the lattice over ``box`` (xmin, ymin, xmax, ymax)."""
+        self._grid = None
+        if self.graph is None:
+            return
+        box = np.asarray(box, dtype=float)
+        centre = 0.5 * (box[:2] + box[2:])
+        radius = 0.5 * float(math.hypot(box[2] - box[0], box[3] - box[1]))
+        subset = self.graph.relevant(centre, radius)
+        gx = np.linspace(box[0], box[2], _CELLS + 1)
+        gy = np.linspace(box[1], box[3], _CELLS + 1)
+        pts = np.stack(np.meshgrid(gx, gy, indexing="ij"), -1).reshape(-1, 2)
+        vals = np.full(len(pts), np.inf)
+        free = np.ones(len(pts), dtype=bool) if local is None else local.point_violations(pts) == 0
+        if free.any():
+            vals[free] = self.graph.cost(pts[free], subset)
+        vals = _extend(vals.reshape(len(gx), len(gy)), float(gx[1] - gx[0]), float(gy[1] - gy[0]))
+        self._grid = (box, gx, gy, vals, subset)
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        """h at candidates (N, 2) inside the prepared box; unreachable points get a large finite
+        value (so Deb's rules and the fitness stay well defined)."""
+        if self.graph is None:
+            return f1_goal_distance(x, self.goal)
+        if self._grid is None:
+            h = self.graph.cost(x)
+            return np.where(np.isfinite(h), h, _UNREACHED + f1_goal_distance(x, self.goal))
+        box, gx, gy, vals, subset = self._grid
+        nx, ny = len(gx) - 1, len(gy) - 1
+        fx = np.clip((x[:, 0] - box[0]) / max(box[2] - box[0], 1e-12) * nx, 0.0, nx)
+        fy = np.clip((x[:, 1] - box[1]) / max(box[3] - box[1], 1e-12) * ny, 0.0, ny)
+        i = np.minimum(fx.astype(np.intp), nx - 1)
+        j = np.minimum(fy.astype(np.intp), ny - 1)
+        tx, ty = fx - i, fy - j
+        v00, v10, v01, v11 = vals[i, j], vals[i + 1, j], vals[i, j + 1], vals[i + 1, j + 1]
+        with np.errstate(invalid="ignore"):
+            h = (v00 * (1 - tx) + v10 * tx) * (1 - ty) + (v01 * (1 - tx) + v11 * tx) * ty
+        bad = ~np.isfinite(h)
+        if bad.any():
+            h[bad] = self.graph.cost(x[bad], subset)
+        return np.where(np.isfinite(h), h, _UNREACHED + f1_goal_distance(x, self.goal))
+
+
+def _extend(v: np.ndarray, sx: float, sy: float, sweeps: int = 2) -> np.ndarray:
+    """Fill lattice values that are ``inf`` (inside obstacles) from their finite neighbours
+    plus the distance (a 1-Lipschitz upper extension), so candidates next to an obstacle
+    interpolate a value no lower than the truth."""
+    sd = math.hypot(sx, sy)
+    for _ in range(sweeps):
+        bad = ~np.isfinite(v)
+        if not bad.any() or bad.all():
+            break
+        p = np.pad(v, 1, constant_values=np.inf)
+        cand = np.minimum.reduce([
+            p[:-2, 1:-1] + sx, p[2:, 1:-1] + sx, p[1:-1, :-2] + sy, p[1:-1, 2:] + sy,
+            p[:-2, :-2] + sd, p[2:, 2:] + sd, p[:-2, 2:] + sd, p[2:, :-2] + sd,
+        ])
+        v = np.where(bad, cand, v)
+    return v
