@@ -114,10 +114,15 @@ def test_signing_required(threaded_vehicle, tmp_path):
             unsigned.mav.command_long_send(1, 1, MAV.MAV_CMD_DO_SET_MODE, 0, 1, 4, 0, 0, 0, 0, 0)
         assert unsigned.recv_match(type="COMMAND_ACK", blocking=True, timeout=1.5) is None
         assert v.state.mode == "STABILIZE" and v.counters["rx_unsigned_rejected"] >= 3
-        signed.mav.command_long_send(1, 1, MAV.MAV_CMD_DO_SET_MODE, 0, 1, 4, 0, 0, 0, 0, 0)
-        ack = signed.recv_match(type="COMMAND_ACK", blocking=True, timeout=3)
-        assert ack is not None and ack.result == 0 and ack.target_system == 254, (ack, v.counters, v.state.mode,
-                                                                                  v._rx.signing.__dict__)
+        ack = None
+        for _ in range(6):  # drain first: this socket was not read for a while and may have overflowed
+            while signed.recv_match(blocking=False) is not None:
+                pass
+            signed.mav.command_long_send(1, 1, MAV.MAV_CMD_DO_SET_MODE, 0, 1, 4, 0, 0, 0, 0, 0)
+            ack = signed.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.5)
+            if ack is not None:
+                break
+        assert ack is not None and ack.result == 0 and ack.target_system == 254, (ack, v.counters, v.state.mode)
         v.wait_until_blocking(lambda s: s.mode == "GUIDED", 5)
         # a frame signed with the wrong key is rejected too
         wrong = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=253)
