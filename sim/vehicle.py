@@ -155,7 +155,7 @@ class VehicleConfig:
     signing_key: bytes | None = None
     require_signing: bool = False
     seed: int = 0
-    params: dict[str, float] = field(default_factory=dict)
+    params: dict[str, float] = field(default_factory=dict, hash=False)
 
     def __post_init__(self) -> None:
         get_dialect(self.dialect)
@@ -633,8 +633,9 @@ class MockVehicle:
         loop = self._loop
         speedup = self.config.speedup
         max_steps = 500
+        tick_s = max(TICK_WALL_S, min(4 * TICK_WALL_S, PHYSICS_DT_S / speedup))  # ~one physics step per tick
         while True:
-            await asyncio.sleep(TICK_WALL_S)
+            await asyncio.sleep(tick_s)
             target_s = (loop.time() - self._t0_wall) * speedup
             steps = 0
             try:
