@@ -12,10 +12,12 @@ Dask is optional (``pip install -e '.[cluster]'``); it is imported only when ask
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import logging
 import multiprocessing
 import os
 import signal
+import threading
 from typing import Any, Callable, Iterable, Iterator
 
 from companion.errors import BeelineError
@@ -101,6 +103,22 @@ def _import_distributed():
     return dd
 
 
+@contextlib.contextmanager
+def _children_ignore_sigint():
+    """Ignore SIGINT while worker processes are started: an ignored signal stays ignored across
+    exec, and neither Python nor asyncio installs a KeyboardInterrupt handler over it, so a
+    terminal Ctrl-C (sent to the whole process group) reaches only this process, which cancels
+    the pending runs and shuts the workers down in order."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 class DaskExecutor:
     """Dask distributed: ``Client(scheduler)`` when an address (``tcp://host:8786``) is given,
     else a :class:`LocalCluster` of ``workers`` processes (default: all cores), one thread each,
@@ -117,8 +135,9 @@ class DaskExecutor:
                 self._client = dd.Client(scheduler, timeout=connect_timeout_s)
             else:
                 n = int(workers or os.cpu_count() or 1)
-                self._cluster = dd.LocalCluster(n_workers=n, processes=True, threads_per_worker=1,
-                                                dashboard_address=None, silence_logs=logging.ERROR)
+                with _children_ignore_sigint():
+                    self._cluster = dd.LocalCluster(n_workers=n, processes=True, threads_per_worker=1,
+                                                    dashboard_address=None, silence_logs=logging.ERROR)
                 self._client = dd.Client(self._cluster)
         except (OSError, TimeoutError) as e:
             self._close_cluster()
