@@ -106,8 +106,7 @@ class RowStats:
     """The paper's columns for one row plus what the figures and the inverse problem need.
 
     avgP/stdP/avgT/stdT are over successful runs (NaN when there are none);
-    ``mean_time_all_s`` covers all runs; ``mean_fail_path_m`` and ``mean_fail_gap_m`` (how far
-    from the goal a failed run ended, metres) the failed ones."""
+    ``mean_fail_gap_m`` is how far from the goal the failed runs ended, metres (NaN: none failed)."""
 
     config: PlannerConfig
     runs: int
@@ -116,8 +115,6 @@ class RowStats:
     std_path_m: float
     avg_time_s: float
     std_time_s: float
-    mean_time_all_s: float
-    mean_fail_path_m: float
     mean_fail_gap_m: float
     best: RunResult = field(repr=False)
 
@@ -144,11 +141,9 @@ def row_stats(config: PlannerConfig, results: Sequence[RunResult], goal_ne: np.n
         best = results[int(np.flatnonzero(ok)[np.argmin(length[ok])])]
     else:
         best = results[int(np.argmin([r.gap_m(goal_ne) for r in results]))]
-    failed = [r for r in results if not r.success]
-    fail_p = float(np.mean([r.length_m for r in failed])) if failed else math.nan
-    fail_gap = float(np.mean([r.gap_m(goal_ne) for r in failed])) if failed else math.nan
-    return RowStats(config, len(results), int(ok.sum()), avg_p, std_p, avg_t, std_t, float(np.mean(t)),
-                    fail_p, fail_gap, best)
+    gaps = [r.gap_m(goal_ne) for r in results if not r.success]
+    fail_gap = float(np.mean(gaps)) if gaps else math.nan
+    return RowStats(config, len(results), int(ok.sum()), avg_p, std_p, avg_t, std_t, fail_gap, best)
 
 
 def make_jobs(configs: Sequence[PlannerConfig], runs: int, seed: int, common_random_numbers: bool = False) -> list[Job]:
