@@ -48,7 +48,9 @@ def plan(
     start: Optional[str] = typer.Option(None, help="Start: X,Y metres (local frame) or LAT,LON (geographic files). Prefix ne: or ll: to force. Default: the file's start."),
     goal: Optional[str] = typer.Option(None, help="Goal, same forms as --start. Default: the file's goal."),
     weights: str = typer.Option("1.0,0.2,0.03", help="w1,w2,w3 of Φ = w1·f1 + w2·f2 + w3·f3 (eq. 4)."),
-    profile: str = typer.Option("paper", help="paper (points checked, eq. 6) or safe (segments checked too)."),
+    profile: str = typer.Option("paper", help="paper (points checked, eq. 6), safe (segments checked too), memory (safe + revisit penalty over remembered regions) or guided (safe + cost-to-go over the known obstacles)."),
+    sensing: str = typer.Option("region", help="region: obstacles become known when they enter the sensing square (the paper); known: every fence known in advance."),
+    shortcut: Optional[bool] = typer.Option(None, "--shortcut/--no-shortcut", help="Remove needless turns from the finished path, keeping every segment clear of the inflated zones. Default: on for every profile but paper."),
     region: float = typer.Option(10.0, help="Side of the square sensing region R_k, metres."),
     bees: int = typer.Option(40, help="N, candidate positions per step."),
     iters: int = typer.Option(8, help="I, cABC iterations per step (0 = best random candidate)."),
@@ -72,6 +74,7 @@ def plan(
         req = PlanRequest(
             fences=_shipped(fences), start=start, goal=goal, weights=weights, profile=profile, region=region, bees=bees,
             iters=iters, max_steps=max_steps, margin=margin, distance=distance, seed=seed, out=out, alt=alt, plot=plot,
+            sensing=sensing, shortcut=shortcut,
         )
         code = run_plan(req, fmt=format)
     except Exception as exc:  # noqa: BLE001 - user errors are typed; anything else is reported too
@@ -225,11 +228,29 @@ def experiment(
 @app.command()
 def bench(
     what: str = typer.Argument("all", help="all, step, path, experiments or suite."),
-    quick: bool = typer.Option(False, help="Fewer repetitions."),
+    quick: bool = typer.Option(False, help="Fewer repetitions (suite: 22 maps instead of 210)."),
+    profile: Optional[str] = typer.Option(None, help="suite: only this profile (paper, safe, memory, guided; default all)."),
+    sensing: Optional[str] = typer.Option(None, help="suite: only this sensing mode (region or known; default both)."),
 ) -> None:
-    """Measure the planner: one step by N and obstacle count, whole paths, evaluations/s, experiment rows."""
+    """Measure the planner: one step by N and obstacle count, whole paths, evaluations/s, experiment rows,
+    the benchmark suite (success, safety, path ratio to the optimum, plan time per family)."""
     from companion.bench import run_bench
 
+    if what == "suite" and (profile is not None or sensing is not None):
+        from rich.console import Console
+
+        from companion.errors import BeelineError
+        from companion.suite.bench import bench_suite_rows
+
+        con = Console()
+        try:
+            for table in bench_suite_rows(quick=quick, profile=profile, sensing=sensing):
+                con.print(table)
+        except BeelineError as exc:
+            _fail(str(exc))
+        raise typer.Exit(0)
+    if profile is not None or sensing is not None:
+        _fail("--profile and --sensing apply to `beeline bench suite` only")
     raise typer.Exit(run_bench(what, quick=quick))
 
 

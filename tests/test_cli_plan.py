@@ -35,7 +35,8 @@ def test_plan_writes_mission_files_that_load_back(tmp_path):
     for ext in (".plan", ".waypoints", ".geojson"):
         out = tmp_path / f"m{ext}"
         png = tmp_path / "m.png"
-        r = runner.invoke(app, ["plan", MAP1, "--seed", "2", "--out", str(out), "--plot", str(png), "--profile", "safe"])
+        r = runner.invoke(app, ["plan", MAP1, "--seed", "2", "--out", str(out), "--plot", str(png), "--profile", "safe",
+                                   "--no-shortcut"])
         assert r.exit_code == 0, r.output
         assert png.stat().st_size > 10_000
         mission = load_mission(out)

@@ -22,7 +22,7 @@ from companion.geo.obstacles import ObstacleSet
 from companion.planning.objective import f1_goal_distance
 from companion.planning.visibility import GoalGraph
 
-_CELLS = 16  # lattice cells per region side
+_CELLS = 10  # lattice cells per region side
 _UNREACHED = 1e6  # Φ offset for a point from which no known route reaches the goal
 
 
@@ -36,12 +36,14 @@ class CostToGo:
         self.graph: GoalGraph | None = None
         self.builds = 0
         self._grid = None
+        self._cache: dict = {}
 
     def update(self, known: ObstacleSet) -> None:
         """Rebuild the graph over ``known`` (all obstacles known so far)."""
         self.graph = GoalGraph.build(known, self.goal, self.bounds) if known.count or known.has_inclusion else None
         self.builds += 1
         self._grid = None
+        self._cache: dict = {}
 
     @property
     def trivial(self) -> bool:
@@ -53,24 +55,59 @@ class CostToGo:
             return f1_goal_distance(x, self.goal)
         return self.graph.cost(x)
 
-    def prepare(self, box: np.ndarray, local: ObstacleSet | None = None) -> None:
-        """Tabulate h on the lattice over ``box`` (xmin, ymin, xmax, ymax)."""
+    def prepare(self, box: np.ndarray, local: ObstacleSet | None = None, region_m: float | None = None) -> None:
+        """Tabulate h on the lattice over ``box`` (xmin, ymin, xmax, ymax); ``local`` (the
+        obstacles visible in the box) marks lattice points inside obstacles. With map bounds
+        the lattice is aligned to them (spacing region/10) and its values are kept until the
+        graph changes, so overlapping regions reuse them."""
         self._grid = None
         if self.graph is None:
             return
         box = np.asarray(box, dtype=float)
-        centre = 0.5 * (box[:2] + box[2:])
-        radius = 0.5 * float(math.hypot(box[2] - box[0], box[3] - box[1]))
+        side = float(region_m) if region_m else float(max(box[2] - box[0], box[3] - box[1]))
+        step = side / _CELLS
+        if self.bounds is not None:
+            b = np.asarray(self.bounds, dtype=float)
+            i0 = int(math.floor((box[0] - b[0]) / step + 1e-9))
+            i1 = int(math.ceil((box[2] - b[0]) / step - 1e-9))
+            j0 = int(math.floor((box[1] - b[1]) / step + 1e-9))
+            j1 = int(math.ceil((box[3] - b[1]) / step - 1e-9))
+            gx = b[0] + step * np.arange(i0, max(i1, i0 + 1) + 1)
+            gy = b[1] + step * np.arange(j0, max(j1, j0 + 1) + 1)
+        else:
+            gx = np.linspace(box[0], box[2], _CELLS + 1)
+            gy = np.linspace(box[1], box[3], _CELLS + 1)
+        span = np.array([gx[0], gy[0], gx[-1], gy[-1]])
+        centre = 0.5 * (span[:2] + span[2:])
+        radius = 0.5 * float(math.hypot(span[2] - span[0], span[3] - span[1]))
         subset = self.graph.relevant(centre, radius)
-        gx = np.linspace(box[0], box[2], _CELLS + 1)
-        gy = np.linspace(box[1], box[3], _CELLS + 1)
+        used = self.graph.nodes[subset]
+        lo = np.minimum(span[:2], used.min(axis=0)) if len(used) else span[:2]
+        hi = np.maximum(span[2:], used.max(axis=0)) if len(used) else span[2:]
+        tester = self.graph.local_tester(lo, hi)
         pts = np.stack(np.meshgrid(gx, gy, indexing="ij"), -1).reshape(-1, 2)
-        vals = np.full(len(pts), np.inf)
-        free = np.ones(len(pts), dtype=bool) if local is None else local.point_violations(pts) == 0
-        if free.any():
-            vals[free] = self.graph.cost(pts[free], subset)
+        key = None
+        if self.bounds is not None:
+            key = (step, i0, j0)
+            cache = self._cache.setdefault(step, {})
+            ii = np.repeat(np.arange(len(gx)) + i0, len(gy))
+            jj = np.tile(np.arange(len(gy)) + j0, len(gx))
+            known = np.array([cache.get((a, c), np.nan) for a, c in zip(ii.tolist(), jj.tolist())])
+        else:
+            known = np.full(len(pts), np.nan)
+        todo = np.isnan(known)
+        vals = known.copy()
+        if todo.any():
+            free = np.ones(int(todo.sum()), dtype=bool) if local is None else local.point_violations(pts[todo]) == 0
+            v = np.full(int(todo.sum()), np.inf)
+            if free.any():
+                v[free] = self.graph.cost(pts[todo][free], subset, tester=tester)
+            vals[todo] = v
+            if key is not None:
+                for a, c, val in zip(ii[todo].tolist(), jj[todo].tolist(), v.tolist()):
+                    cache[(a, c)] = val
         vals = _extend(vals.reshape(len(gx), len(gy)), float(gx[1] - gx[0]), float(gy[1] - gy[0]))
-        self._grid = (box, gx, gy, vals, subset)
+        self._grid = (span, gx, gy, vals, subset, tester)
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         """h at candidates (N, 2) inside the prepared box; unreachable points get a large finite
@@ -80,7 +117,7 @@ class CostToGo:
         if self._grid is None:
             h = self.graph.cost(x)
             return np.where(np.isfinite(h), h, _UNREACHED + f1_goal_distance(x, self.goal))
-        box, gx, gy, vals, subset = self._grid
+        box, gx, gy, vals, subset, tester = self._grid
         nx, ny = len(gx) - 1, len(gy) - 1
         fx = np.clip((x[:, 0] - box[0]) / max(box[2] - box[0], 1e-12) * nx, 0.0, nx)
         fy = np.clip((x[:, 1] - box[1]) / max(box[3] - box[1], 1e-12) * ny, 0.0, ny)
@@ -92,7 +129,7 @@ class CostToGo:
             h = (v00 * (1 - tx) + v10 * tx) * (1 - ty) + (v01 * (1 - tx) + v11 * tx) * ty
         bad = ~np.isfinite(h)
         if bad.any():
-            h[bad] = self.graph.cost(x[bad], subset)
+            h[bad] = self.graph.cost(x[bad], subset, tester=tester)
         return np.where(np.isfinite(h), h, _UNREACHED + f1_goal_distance(x, self.goal))
 
 

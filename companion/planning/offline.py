@@ -39,6 +39,12 @@ class PlanRequest:
     out: str | None = None
     alt: float = 10.0
     plot: str | None = None
+    sensing: str = "region"
+    shortcut: bool | None = None  # None: on for every profile but `paper`
+
+    @property
+    def shortcut_on(self) -> bool:
+        return self.profile != "paper" if self.shortcut is None else bool(self.shortcut)
 
 
 def parse_weights(text: str) -> tuple[float, float, float]:
@@ -91,7 +97,7 @@ def prepare(req: PlanRequest) -> tuple[FenceSet, ObstacleSet, np.ndarray, np.nda
     fs = load_fences(req.fences)
     cfg = PlannerConfig(
         bees=req.bees, iters=req.iters, max_steps=req.max_steps, region_m=req.region, weights=parse_weights(req.weights),
-        distance=req.distance, margin_m=req.margin, profile=req.profile,  # type: ignore[arg-type]
+        distance=req.distance, margin_m=req.margin, profile=req.profile, sensing=req.sensing,  # type: ignore[arg-type]
     )
     start = parse_point(req.start, "start", fs) if req.start else fs.start_ne
     goal = parse_point(req.goal, "goal", fs) if req.goal else fs.goal_ne
@@ -114,11 +120,26 @@ def prepare(req: PlanRequest) -> tuple[FenceSet, ObstacleSet, np.ndarray, np.nda
     return fs, obstacles, stops, cfg
 
 
-def plan_legs(obstacles: ObstacleSet, stops: np.ndarray, cfg: PlannerConfig, rng: np.random.Generator, bounds=None) -> PlanResult:
-    """Plan stop to stop (K, 2) with one generator; stops at the first leg that fails."""
+def shortcut_result(r: PlanResult, obstacles: ObstacleSet) -> PlanResult:
+    """``r`` with its path shortcut (planning/shortcut.py): same ends, every segment clear."""
+    from dataclasses import replace
+
+    from companion.planning.planner import path_length
+    from companion.planning.shortcut import shortcut
+
+    p = shortcut(r.path, obstacles)
+    return replace(r, path=p, length_m=path_length(p))
+
+
+def plan_legs(obstacles: ObstacleSet, stops: np.ndarray, cfg: PlannerConfig, rng: np.random.Generator, bounds=None,
+              shortcut: bool = False) -> PlanResult:
+    """Plan stop to stop (K, 2) with one generator; stops at the first leg that fails. With
+    ``shortcut`` each arrived leg is shortcut (the stops themselves are always kept)."""
     results = []
     for a, b in zip(stops[:-1], stops[1:]):
         r = plan_path(obstacles, a, b, cfg, rng, bounds)
+        if shortcut and r.success:
+            r = shortcut_result(r, obstacles)
         results.append(r)
         if not r.success:
             break
@@ -146,7 +167,7 @@ def run_plan(req: PlanRequest, fmt: str = "text", stdout=None) -> int:
             check_scenario(obstacles, a, b, fs.bounds)
     except ScenarioError as exc:
         raise ScenarioError(f"{req.fences}: {exc}") from None
-    result = plan_legs(obstacles, stops, cfg, np.random.default_rng(req.seed), fs.bounds)
+    result = plan_legs(obstacles, stops, cfg, np.random.default_rng(req.seed), fs.bounds, shortcut=req.shortcut_on)
     wrote_out = False
     if req.out is not None and result.success:  # a path that does not arrive is no mission
         from companion.geo.formats import save_mission
@@ -177,8 +198,9 @@ def _text(req: PlanRequest, cfg: PlannerConfig, r: PlanResult, wrote_out: bool) 
     lines = [
         f"{'reached the goal' if r.success else 'did not reach the goal'}: {r.reason}",
         f"steps {r.steps}, path {r.length_m:.2f} m, {len(r.path)} points, planning {r.time_s * 1000:.1f} ms",
-        f"planner: profile {cfg.profile}, N={cfg.bees}, I={cfg.iters}, M={cfg.max_steps}, region {cfg.region_m:g} m, "
-        f"weights {cfg.weights}, margin {cfg.margin_m:g} m, seed {req.seed}",
+        f"planner: profile {cfg.profile}, sensing {cfg.sensing}, N={cfg.bees}, I={cfg.iters}, M={cfg.max_steps}, "
+        f"region {cfg.region_m:g} m, weights {cfg.weights}, margin {cfg.margin_m:g} m, seed {req.seed}, "
+        f"shortcut {'on' if req.shortcut_on else 'off'}",
     ]
     if wrote_out:
         lines.append(f"wrote {req.out}")

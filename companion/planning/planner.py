@@ -167,7 +167,7 @@ class _Extended:
             if ok:
                 return Step(p.goal.copy(), True, True, 0.0, 0, obs.count, time.perf_counter() - t0, "goal in region")
         if self.cost is not None:
-            self.cost.prepare(box, obs)
+            self.cost.prepare(box, obs, cfg.region_m)
         here = float(self.goal_term(current[None])[0])
         self.history.append(here)
         weights = cfg.weights

@@ -90,16 +90,22 @@ class SegmentTester:
         """(N,) bool for segments a_i–b_i; ``a`` or ``b`` may be (2,) (broadcast)."""
         a = np.asarray(a, dtype=float)
         b = np.asarray(b, dtype=float)
-        a2, b2 = np.broadcast_arrays(a.reshape(-1, 2), b.reshape(-1, 2))
+        if a.ndim == 1 and b.ndim == 2:
+            a2, b2 = np.broadcast_to(a, b.shape), b
+        elif b.ndim == 1 and a.ndim == 2:
+            a2, b2 = a, np.broadcast_to(b, a.shape)
+        else:
+            a2, b2 = np.broadcast_arrays(a.reshape(-1, 2), b.reshape(-1, 2))
         n = len(a2)
         ok = np.ones(n, dtype=bool)
         if n == 0:
             return ok
         g = self._grown
         if len(g):
-            lo = np.minimum(a2, b2)
-            hi = np.maximum(a2, b2)
-            cand = (lo[:, None, 0] < g[None, :, 2]) & (hi[:, None, 0] > g[None, :, 0]) & (lo[:, None, 1] < g[None, :, 3]) & (hi[:, None, 1] > g[None, :, 1])
+            ax, bx = a2[:, 0:1], b2[:, 0:1]
+            ay, by = a2[:, 1:2], b2[:, 1:2]
+            cand = (np.minimum(ax, bx) < g[:, 2]) & (np.maximum(ax, bx) > g[:, 0])
+            cand &= (np.minimum(ay, by) < g[:, 3]) & (np.maximum(ay, by) > g[:, 1])
             si, ri = np.nonzero(cand)
             if len(si):
                 hit = rect_pair_hits(a2[si], b2[si], self.obstacles.rects[ri], self.obstacles.margin_m)
@@ -236,13 +242,27 @@ class GoalGraph:
         keep = np.isfinite(dist)
         return cls(goal, nodes[keep], dist[keep], tester)
 
-    def cost(self, x: np.ndarray, nodes_subset: np.ndarray | None = None, max_rounds: int = 6) -> np.ndarray:
+    def local_tester(self, lo: np.ndarray, hi: np.ndarray) -> SegmentTester:
+        """A tester over only the obstacles whose grown box meets the box [lo, hi] (each (2,)):
+        exact for segments that stay inside it."""
+        o = self.tester.obstacles
+        g = self.tester._grown
+        keep = (g[:, 0] < hi[0]) & (g[:, 2] > lo[0]) & (g[:, 1] < hi[1]) & (g[:, 3] > lo[1])
+        if keep.all():
+            return self.tester
+        return SegmentTester(ObstacleSet(rects=o.rects[keep], polys=o.polys, circles=o.circles, margin_m=o.margin_m,
+                                         incl_polys=o.incl_polys, incl_circles=o.incl_circles))
+
+    def cost(self, x: np.ndarray, nodes_subset: np.ndarray | None = None, max_rounds: int = 6,
+             tester: SegmentTester | None = None) -> np.ndarray:
         """(N,) shortest collision-free distance from each point (N, 2) to the goal:
         min over nodes visible from x of |x − node| + dist(node); ``inf`` when none is visible.
 
         Exact: nodes are tried per point in the order of that lower bound, so the first visible
-        one is the minimum; after ``max_rounds`` rounds the rest are tested all at once."""
+        one is the minimum; after ``max_rounds`` rounds the rest are tested all at once.
+        ``tester`` may be a :meth:`local_tester` covering x and the subset's nodes."""
         x = np.asarray(x, dtype=float).reshape(-1, 2)
+        tester = self.tester if tester is None else tester
         idx = np.arange(len(self.nodes)) if nodes_subset is None else nodes_subset
         nodes, dist = self.nodes[idx], self.dist[idx]
         n = len(x)
@@ -260,14 +280,14 @@ class GoalGraph:
             pending, j, best = pending[live], j[live], best[live]
             if not len(pending):
                 return out
-            ok = self.tester.clear(x[pending], nodes[j])
+            ok = tester.clear(x[pending], nodes[j])
             out[pending[ok]] = best[ok]
             lb[pending[~ok], j[~ok]] = np.inf
             pending = pending[~ok]
         if len(pending):
             pi, nj = np.nonzero(np.isfinite(lb[pending]))
             if len(pi):
-                ok = self.tester.clear(x[pending[pi]], nodes[nj])
+                ok = tester.clear(x[pending[pi]], nodes[nj])
                 vals = np.where(ok, lb[pending[pi], nj], np.inf)
                 res = np.full(len(pending), np.inf)
                 np.minimum.at(res, pi, vals)
@@ -277,7 +297,7 @@ class GoalGraph:
     def relevant(self, centre: np.ndarray, radius_m: float) -> np.ndarray:
         """Indices of the nodes that can be the first node of a shortest path from some point
         within ``radius_m`` of ``centre`` (2,): |centre − n| + dist(n) ≤ h(centre) + 2·radius."""
-        h0 = float(self.cost(centre[None])[0])
+        h0 = float(self.cost(centre[None], max_rounds=2)[0])
         lb = np.hypot(*(self.nodes - centre).T) + self.dist
         if not math.isfinite(h0):
             return np.arange(len(self.nodes))

@@ -1,0 +1,30 @@
+"""Shortcutting an offline path: drop the waypoints whose removal keeps every straight segment
+clear of the inflated obstacles (greedy: from each kept point, jump to the farthest later
+point it sees). Used by `beeline plan` so mission files have few waypoints."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from companion.geo.obstacles import ObstacleSet
+
+
+def shortcut(path: np.ndarray, obstacles: ObstacleSet) -> np.ndarray:
+    """A path (K', 2) with K' <= K through a subset of ``path`` (K, 2)'s points, same ends.
+
+    Every new segment passes :meth:`ObstacleSet.segments_clear`; where no later point is
+    visible the original next point is kept, so the result is never less safe than the input."""
+    path = np.asarray(path, dtype=float).reshape(-1, 2)
+    if len(path) <= 2:
+        return path.copy()
+    keep = [0]
+    i = 0
+    last = len(path) - 1
+    while i < last:
+        later = path[i + 1:]
+        ok = obstacles.segments_clear(path[i], later)
+        seen = np.flatnonzero(ok)
+        j = i + 1 + int(seen[-1]) if len(seen) else i + 1
+        keep.append(j)
+        i = j
+    return path[keep].copy()
