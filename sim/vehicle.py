@@ -1195,6 +1195,7 @@ class MockVehicle:
     def _on_set_mode(self, msg: Any, src: tuple[int, int]) -> None:
         mode = self.dialect.decode_custom_mode(msg.custom_mode)
         result = self._request_mode(mode)
+        self._snapshot = self._make_snapshot()
         if not self.dialect.is_px4:  # ArduPilot ACKs SET_MODE with command = message id 11
             self._send_msg(self._mav.command_ack_encode(M.MAVLINK_MSG_ID_SET_MODE, result, 0, 0, src[0], src[1]))
 
@@ -1295,6 +1296,7 @@ class MockVehicle:
         except Exception:
             log.exception("command %d failed", command)
             result = MAV_RESULT_FAILED
+        self._snapshot = self._make_snapshot()  # state read after the ACK reflects the command
         self._send_msg(self._mav.command_ack_encode(command, result, 0, 0, src[0], src[1]))
         for fn in follow_up:
             fn()
@@ -1465,6 +1467,8 @@ class MockVehicle:
     # outgoing telemetry
 
     def _send_heartbeat(self) -> None:
+        """Immediate HEARTBEAT on a state change (the snapshot is refreshed first, so it is never behind)."""
+        self._snapshot = self._make_snapshot()
         self._send_message_id(M.MAVLINK_MSG_ID_HEARTBEAT)
 
     def _send_message_id(self, mid: int) -> None:

@@ -193,3 +193,17 @@ def test_several_peers_each_get_answers_and_silent_peer_does_not_stall(threaded_
         assert comp.command(MAV.MAV_CMD_REQUEST_MESSAGE, MAV.MAVLINK_MSG_ID_AUTOPILOT_VERSION) == 0
     finally:
         sink.close()
+
+
+@pytest.mark.timeout(30)
+def test_pymavlink_udpin_on_the_out_port_like_sitl(threaded_vehicle):
+    port = free_udp_port()
+    m = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255)
+    try:
+        v = threaded_vehicle(dialect="ardupilot", speedup=2.0, out=("127.0.0.1", port), listen=None)
+        assert m.wait_heartbeat(timeout=5) is not None  # the vehicle talks first, like SITL
+        m.mav.command_long_send(1, 1, MAV.MAV_CMD_DO_SET_MODE, 0, 1, 4, 0, 0, 0, 0, 0)
+        ack = m.recv_match(type="COMMAND_ACK", blocking=True, timeout=5)
+        assert ack is not None and ack.result == 0 and v.state.mode == "GUIDED"
+    finally:
+        m.close()

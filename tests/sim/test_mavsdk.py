@@ -165,3 +165,20 @@ async def test_mavsdk_px4_mission_raw_upload_and_fly():
         await v.wait_until(lambda s: s.mode == "AUTO.MISSION", 5)
         await v.wait_until(lambda s: s.north_m > 11.0 and s.rel_alt_m > 4.5, 40)
         await v.wait_until(lambda s: s.landed and not s.armed, 40)
+
+
+@pytest.mark.timeout(60)
+async def test_mavsdk_udpin_with_vehicle_out_like_sitl():
+    from sim import free_udp_port
+    port = free_udp_port()
+    cfg = VehicleConfig(dialect="px4", speedup=SPEEDUP, out=("127.0.0.1", port))
+    async with Mavsdk(Configuration.create_with_component_type(ComponentType.COMPANION_COMPUTER)) as m:
+        await m.add_any_connection(f"udpin://127.0.0.1:{port}")
+        async with MockVehicle(cfg) as v:
+            system = await m.first_autopilot(timeout_s=10.0)
+            assert system is not None
+            tel, action = TelemetryAsync(system), ActionAsync(system)
+            await _until(tel.health_all_ok)
+            await action.arm()  # MAVSDK answers from its udpin port to the vehicle's sending socket
+            await v.wait_until(lambda s: s.armed, 5)
+            assert v.listen_address[1] != port and len(v.peers) == 1
