@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 import socket
 import time
 
@@ -70,10 +69,19 @@ def test_fence_action_brake_when_enabled(threaded_vehicle, client_factory, tmp_p
                          params={"FENCE_ENABLE": 1, "FENCE_ACTION": 4})
     c = client_factory(v.listen_address[1])
     _fly_north(v, c, 30.0)
-    s = v.wait_until_blocking(lambda s: s.mode == "BRAKE", 30)
+    texts = []
+    end = time.monotonic() + 30
+    while time.monotonic() < end:  # keep reading (no backlog) until the heartbeat shows BRAKE
+        m = c.recv(["HEARTBEAT", "STATUSTEXT"], 1.0)
+        if m is None:
+            continue
+        if m.get_type() == "STATUSTEXT":
+            texts.append(m.text)
+        elif m.get_srcComponent() == 1 and m.custom_mode == 17:
+            break
+    assert "Fence Breached" in texts
+    s = v.wait_until_blocking(lambda s: s.mode == "BRAKE", 5)
     assert s.breach_count == 1
-    c.drain()
-    assert c.recv("STATUSTEXT", 3, cond=lambda t: "fence" in t.text.lower()) is None or True
     s = v.wait_until_blocking(lambda s: abs(s.vn) < 0.01, 20)
     assert s.north_m < 20.0  # braked inside the zone instead of flying to 30 m
 

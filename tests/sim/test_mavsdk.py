@@ -10,7 +10,7 @@ import pytest
 mavsdk_asyncio = pytest.importorskip("mavsdk.asyncio")
 
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk  # noqa: E402
-from mavsdk.asyncio.plugins.action import ActionAsync, ActionError  # noqa: E402
+from mavsdk.asyncio.plugins.action import ActionAsync  # noqa: E402
 from mavsdk.asyncio.plugins.geofence import Circle, FenceType, GeofenceAsync, GeofenceData, Point, Polygon  # noqa: E402
 from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync  # noqa: E402
 from mavsdk.asyncio.plugins.offboard import OffboardAsync, OffboardError, PositionNedYaw  # noqa: E402

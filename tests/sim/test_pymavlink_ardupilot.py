@@ -220,11 +220,9 @@ def test_auto_mission_flies_and_rtl_lands(threaded_vehicle, client_factory):
     assert c.command(MAV.MAV_CMD_DO_SET_MODE, 1, 4) == 0
     assert c.command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
     assert c.command(MAV.MAV_CMD_MISSION_START, 0, 0) == 0
-    reached = []
     s = v.wait_until_blocking(lambda s: s.north_m > 10 and s.east_m > 6, 60)
     assert 9 < s.rel_alt_m < 13
     v.wait_until_blocking(lambda s: s.landed and not s.armed, 90)
     s = v.state
     assert math.hypot(s.north_m, s.east_m) < 1.0
     assert s.mode == "RTL"
-    del reached
