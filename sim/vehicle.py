@@ -345,6 +345,7 @@ class MockVehicle:
         self._mission_wait_until_s: float | None = None
         self._speed_override_mps: float | None = None
         self._battery_pct = 100.0
+        self._battery_low = False
         self._gcs_last_hb_s: float | None = None
         self._gcs_failsafe = False
         self._glitch_reported = False
@@ -677,7 +678,7 @@ class MockVehicle:
         for b in self.fence.update(t, pm.north_m, pm.east_m):
             self._on_breach(b)
         if self._armed:
-            self._battery_pct = max(0.0, self._battery_pct - PHYSICS_DT_S / 12.0)  # ~20 min endurance
+            self._battery_pct = max(0.0, self._battery_pct - PHYSICS_DT_S / 12.0)  # 5 %/min: ~20 min endurance
         if t + 1e-9 >= self._next_log_s:
             self._next_log_s += 1.0 / LOG_RATE_HZ
             self._snapshot = self._make_snapshot()
@@ -1067,6 +1068,7 @@ class MockVehicle:
                     mode = {0: "POSCTL", 1: "ALTCTL", 2: "STABILIZED", 3: "AUTO.RTL", 4: "AUTO.LAND",
                             5: "AUTO.LOITER"}.get(act, "AUTO.LOITER")
                     self._set_mode(mode, reason="offboard loss")
+        self._battery_failsafe()
         # GCS / companion link loss
         if self._gcs_last_hb_s is None or not self._armed or self._pm.on_ground:
             return
@@ -1089,6 +1091,41 @@ class MockVehicle:
             self._disarm("datalink loss")
         elif action in modes:
             self._set_mode(modes[action], reason="GCS failsafe")
+
+    def _battery_failsafe(self) -> None:
+        if self._battery_low:
+            return
+        if self.dialect.is_px4:
+            low = self._battery_pct / 100.0 <= self.params.get("BAT_LOW_THR", 0.15)
+            action = int(self.params.get("COM_LOW_BAT_ACT", 0))
+            modes = {1: "AUTO.RTL", 2: "AUTO.LAND", 3: "AUTO.RTL"}
+        else:
+            low = self._battery_mv() / 1000.0 <= self.params.get("BATT_LOW_VOLT", 10.5)
+            action = int(self.params.get("BATT_FS_LOW_ACT", 0))
+            modes = {1: "LAND", 2: "RTL", 3: "RTL", 4: "RTL"}
+        if not low:
+            return
+        self._battery_low = True
+        self._statustext("Battery 1 is low" if not self.dialect.is_px4 else "Low battery level!",
+                         M.MAV_SEVERITY_CRITICAL)
+        if self._log is not None:
+            self._log.write({"event": "battery_low", "t_s": self._sim_time_s, "remaining_pct": self._battery_pct})
+        if not self._armed or self._pm.on_ground:
+            return
+        if action == 5 and not self.dialect.is_px4:
+            self._disarm("battery failsafe terminate")
+        elif action in modes:
+            self._set_mode(modes[action], reason="battery failsafe")
+
+    def set_battery(self, remaining_pct: float) -> None:
+        """Set the remaining battery capacity (0..100 %); below the low threshold the battery failsafe runs."""
+        if not (0.0 <= remaining_pct <= 100.0):
+            raise ValueError(f"remaining_pct must be in [0, 100], got {remaining_pct}")
+
+        def apply() -> None:
+            self._battery_pct = float(remaining_pct)
+            self._battery_low = False
+        self._call_in_loop(apply)
 
     # ---------------------------------------------------------------------------------------
     # message handling
@@ -1504,13 +1541,17 @@ class MockVehicle:
         return self._mav.heartbeat_encode(self.dialect.mav_type, self.dialect.autopilot, base,
                                           self.dialect.custom_mode(self._mode), status)
 
+    def _battery_mv(self) -> int:
+        """Pack voltage (mV): 12.6 V full to 10.0 V empty, linear in remaining capacity."""
+        return int(10000 + 26.0 * self._battery_pct)
+
     def _gen_sys_status(self) -> Any:
         present = enabled = health = SENSORS_OK
         if self.faults.gps_glitching(self._sim_time_s) or self.faults.reject_arm:
             health &= ~SENSOR_PREARM
         if self.faults.gps_glitching(self._sim_time_s):
             health &= ~SENSOR_GPS
-        volts = int(12600 - (100.0 - self._battery_pct) * 18)
+        volts = self._battery_mv()
         return self._mav.sys_status_encode(present, enabled, health, 250, volts, 1000 if self._armed else 50,
                                            int(self._battery_pct), 0, 0, 0, 0, 0, 0)
 
@@ -1555,7 +1596,7 @@ class MockVehicle:
         return self._mav.extended_sys_state_encode(M.MAV_VTOL_STATE_UNDEFINED, self._landed_state())
 
     def _gen_battery_status(self) -> Any:
-        volts = int(12600 - (100.0 - self._battery_pct) * 18)
+        volts = self._battery_mv()
         cells = [volts] + [65535] * 9
         return self._mav.battery_status_encode(0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 32767, cells,
                                                1000 if self._armed else 50, int((100 - self._battery_pct) * 33), -1,

@@ -85,3 +85,19 @@ async def test_asyncio_api_and_two_vehicles_side_by_side():
         await a.wait_until(lambda s: s.mode == "GUIDED", 2)
     assert a._transport.is_closing() and b._task is None
     await asyncio.sleep(0)
+
+
+@pytest.mark.timeout(60)
+def test_low_battery_failsafe_rtl(threaded_vehicle, client_factory):
+    v = threaded_vehicle(dialect="ardupilot", speedup=8.0, params={"BATT_FS_LOW_ACT": 2})
+    c = client_factory(v.listen_address[1])
+    assert c.command(MAV.MAV_CMD_DO_SET_MODE, 1, 4) == 0
+    assert c.command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+    assert c.command(MAV.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 5) == 0
+    v.wait_until_blocking(lambda s: s.rel_alt_m > 4.7, 20)
+    v.set_battery(12.0)
+    v.wait_until_blocking(lambda s: s.mode == "RTL", 5)
+    c.drain()
+    st = c.recv("SYS_STATUS")
+    assert st is not None and st.battery_remaining <= 12 and st.voltage_battery < 10500
+    v.wait_until_blocking(lambda s: s.landed and not s.armed, 60)
