@@ -193,9 +193,9 @@ async def _serve(cfg: VehicleConfig) -> None:
             loop.remove_signal_handler(sig)
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Entry point; returns the process exit code."""
-    parser = build_parser()
+def main(argv: list[str] | None = None, prog: str = "python -m sim") -> int:
+    """Entry point; returns the process exit code (0 clean stop or --help, 2 bad options/files)."""
+    parser = build_parser(prog)
     try:
         ns = parser.parse_args(argv)
     except SystemExit as exc:  # --help (0) or a usage error (2)
