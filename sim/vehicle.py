@@ -111,6 +111,7 @@ DATA_STREAMS: dict[int, tuple[int, ...]] = {
 }
 
 PHYSICS_DT_S = 0.02
+MAX_CATCHUP_S = 0.2  # simulated seconds stepped per tick at most (see _run)
 LOG_RATE_HZ = 10.0
 TICK_WALL_S = 0.005
 MAX_WALL_RATE_HZ = 50.0      # no stream is sent faster than this in wall time, whatever the speedup
@@ -633,7 +634,11 @@ class MockVehicle:
         assert self._loop is not None
         loop = self._loop
         speedup = self.config.speedup
-        max_steps = 500
+        # At most MAX_CATCHUP_S of simulated time per tick: after the host stalls, incoming
+        # datagrams (setpoints) are read between ticks instead of the vehicle living through a
+        # second of silence at once and declaring an offboard loss. When it cannot keep up,
+        # simulated time slows down, as lockstep SITL does.
+        max_steps = max(1, int(round(MAX_CATCHUP_S / PHYSICS_DT_S)))
         tick_s = max(TICK_WALL_S, min(4 * TICK_WALL_S, PHYSICS_DT_S / speedup))  # ~one physics step per tick
         while True:
             await asyncio.sleep(tick_s)
@@ -647,7 +652,7 @@ class MockVehicle:
                 self.counters["sim_errors"] = self.counters.get("sim_errors", 0) + 1
                 log.exception("simulation step failed")
                 self._sim_time_s = round(self._sim_time_s + PHYSICS_DT_S, 9)
-            if steps == max_steps:  # cannot keep up: slow simulated time down rather than spiral
+            if steps == max_steps:  # behind: slow simulated time down rather than jump
                 self._t0_wall = loop.time() - self._sim_time_s / speedup
             try:
                 self._periodic()
