@@ -119,18 +119,24 @@ class CostToGo:
             return np.where(np.isfinite(h), h, _UNREACHED + f1_goal_distance(x, self.goal))
         box, gx, gy, vals, subset, tester = self._grid
         nx, ny = len(gx) - 1, len(gy) - 1
-        fx = np.clip((x[:, 0] - box[0]) / max(box[2] - box[0], 1e-12) * nx, 0.0, nx)
-        fy = np.clip((x[:, 1] - box[1]) / max(box[3] - box[1], 1e-12) * ny, 0.0, ny)
+        fx = np.clip((x[:, 0] - box[0]) * (nx / max(box[2] - box[0], 1e-12)), 0.0, nx)
+        fy = np.clip((x[:, 1] - box[1]) * (ny / max(box[3] - box[1], 1e-12)), 0.0, ny)
         i = np.minimum(fx.astype(np.intp), nx - 1)
         j = np.minimum(fy.astype(np.intp), ny - 1)
         tx, ty = fx - i, fy - j
-        v00, v10, v01, v11 = vals[i, j], vals[i + 1, j], vals[i, j + 1], vals[i + 1, j + 1]
+        k = i * (ny + 1) + j
+        flat = vals.ravel()
+        v00, v10, v01, v11 = flat[k], flat[k + ny + 1], flat[k + 1], flat[k + ny + 2]
         with np.errstate(invalid="ignore"):
-            h = (v00 * (1 - tx) + v10 * tx) * (1 - ty) + (v01 * (1 - tx) + v11 * tx) * ty
+            a = v00 + (v10 - v00) * tx
+            h = a + (v01 + (v11 - v01) * tx - a) * ty
         bad = ~np.isfinite(h)
         if bad.any():
             h[bad] = self.graph.cost(x[bad], subset, tester=tester)
-        return np.where(np.isfinite(h), h, _UNREACHED + f1_goal_distance(x, self.goal))
+            still = ~np.isfinite(h)
+            if still.any():
+                h[still] = _UNREACHED + f1_goal_distance(x[still], self.goal)
+        return h
 
 
 def _extend(v: np.ndarray, sx: float, sy: float, sweeps: int = 2) -> np.ndarray:

@@ -83,6 +83,18 @@ class Planner:
         self.bounds = None if bounds is None else np.asarray(bounds, dtype=float)
         self._ext = _Extended(self) if config.extended else None
 
+    def cost_to_go(self, point_ne) -> float:
+        """The planner's own measure of how far ``point_ne`` (2,) is from the goal, metres:
+        for `guided` the shortest route over the obstacles known so far, else |x − x_G|.
+        A progress check (a flight loop's "stuck" rule) should use this: leaving a cup moves
+        away from the goal in a straight line but closer along the route."""
+        p = np.asarray(point_ne, dtype=float).reshape(1, 2)
+        if self._ext is not None and self._ext.cost is not None:
+            h = float(self._ext.cost.exact(p)[0])
+            if np.isfinite(h):
+                return h
+        return float(np.hypot(*(p[0] - self.goal)))
+
     def region(self, current: np.ndarray) -> np.ndarray:
         """R_k: the square of side ``region_m`` centred on ``current``, clipped to the bounds."""
         h = 0.5 * self.config.region_m

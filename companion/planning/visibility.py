@@ -23,6 +23,7 @@ import numpy as np
 from companion.geo.obstacles import ObstacleSet
 
 EPS_M = 0.01  # how far graph nodes sit outside the inflated shapes, metres
+_ALL_PAIRS = 3000  # point–node pairs up to which GoalGraph.cost tests all pairs at once
 _TAN8 = math.tan(math.pi / 8)
 
 
@@ -270,6 +271,10 @@ class GoalGraph:
         if n == 0 or len(nodes) == 0:
             return out
         lb = np.hypot(x[:, None, 0] - nodes[None, :, 0], x[:, None, 1] - nodes[None, :, 1]) + dist[None]
+        if n * len(nodes) <= _ALL_PAIRS:  # small: every pair in one batch beats a few rounds
+            pi, nj = np.divmod(np.arange(n * len(nodes)), len(nodes))
+            ok = tester.clear(x[pi], nodes[nj]).reshape(n, len(nodes))
+            return np.min(np.where(ok, lb, np.inf), axis=1)
         pending = np.arange(n)
         for _ in range(max_rounds):
             if not len(pending):

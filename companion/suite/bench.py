@@ -37,14 +37,14 @@ def table_for(profile: str, sensing: str, results, adaptive: bool = False):
     t = Table(title=f"suite: profile {profile}{' + adaptive' if adaptive else ''}, sensing {sensing} "
                     f"(100 × 100 m, region 10 m, margin 1 m, N = 40, I = 8, M = 200, seed 0)")
     for c in ("family", "maps", "success", "violations", "margin breaches", "ratio p50", "ratio p90",
-              "shortcut p50", "shortcut p90", "time p50 ms", "time p90 ms"):
+              "shortcut p50", "shortcut p90", "time p50 ms", "time p90 ms", "cpu p50 ms"):
         t.add_column(c, justify="left" if c == "family" else "right")
     fams = [f for f in FAMILY_ORDER if any(r.family == f for r in results)]
     for name, rows in [(f, [r for r in results if r.family == f]) for f in fams] + [("overall", list(results))]:
         s = summarise(rows)
         t.add_row(name, str(s["maps"]), f"{100 * s['success']:.1f} %", str(s["violations"]), str(s["breaches"]),
                   f"{s['ratio_p50']:.3f}", f"{s['ratio_p90']:.3f}", f"{s['short_p50']:.3f}", f"{s['short_p90']:.3f}",
-                  f"{s['time_p50_ms']:.0f}", f"{s['time_p90_ms']:.0f}")
+                  f"{s['time_p50_ms']:.0f}", f"{s['time_p90_ms']:.0f}", f"{s['cpu_p50_ms']:.0f}")
     return t
 
 

@@ -77,9 +77,13 @@ def _transform(rects: np.ndarray, pts: list[np.ndarray], rng: np.random.Generato
     return r, p
 
 
+FREE_GAP_M = 1.5  # two obstacles either overlap or leave at least this much free width between their margins
+
+
 def _scatter(rng, count, size_lo, size_hi, avoid: list[np.ndarray], clear_m: float, existing=None) -> list[list[float]]:
-    """``count`` random rectangles kept ``clear_m`` away from the points ``avoid`` and from
-    the rectangles ``existing`` (R, 4)."""
+    """``count`` random rectangles kept ``clear_m`` away from the points ``avoid``, well apart
+    (> 4 m) from the rectangles ``existing`` (R, 4), and from each other either overlapping or
+    at least 2·margin + FREE_GAP_M apart (no slits only a point could pass)."""
     out = []
     ex = np.zeros((0, 4)) if existing is None else np.asarray(existing, dtype=float).reshape(-1, 4)
     tries = 0
@@ -98,6 +102,12 @@ def _scatter(rng, count, size_lo, size_hi, avoid: list[np.ndarray], clear_m: flo
         if ok and len(ex):
             sep = np.maximum(np.maximum(ex[:, 0] - cand[2], cand[0] - ex[:, 2]), np.maximum(ex[:, 1] - cand[3], cand[1] - ex[:, 3]))
             ok = bool(np.all(sep > 4.0))
+        if ok and out:
+            o = np.asarray(out)
+            dx = np.maximum(np.maximum(o[:, 0] - cand[2], cand[0] - o[:, 2]), 0.0)
+            dy = np.maximum(np.maximum(o[:, 1] - cand[3], cand[1] - o[:, 3]), 0.0)
+            d = np.hypot(dx, dy)
+            ok = bool(np.all((d == 0.0) | (d >= 2 * MARGIN_M + FREE_GAP_M)))
         if ok:
             out.append(cand.tolist())
     return out

@@ -18,7 +18,9 @@ from companion.suite.generator import REGION_M, SuiteMap
 class MapResult:
     """One plan on one map. ``violations``: path segments that cross an obstacle's interior;
     ``breaches``: segments nearer than the margin to one; ratios are length / optimum (NaN
-    when the goal was not reached); ``ratio_short`` after the shortcut pass."""
+    when the goal was not reached); ``ratio_short`` after the shortcut pass; ``time_s`` the
+    plan's wall time, ``cpu_s`` the process CPU time it took (the figure to trust when other
+    work shares the cores)."""
 
     name: str
     family: str
@@ -29,6 +31,7 @@ class MapResult:
     ratio: float
     ratio_short: float
     time_s: float
+    cpu_s: float
     steps: int
     waypoints: int
 
@@ -57,13 +60,17 @@ def suite_config(profile: str, sensing: str, adaptive: bool = False) -> PlannerC
 
 
 def run_map(m: SuiteMap, cfg: PlannerConfig, seed: int = 0) -> MapResult:
+    import time
+
     obs = m.obstacles()
+    c0 = time.process_time()
     r = plan_path(obs, m.start, m.goal, cfg, np.random.default_rng(seed), m.bounds)
+    cpu = time.process_time() - c0
     viol, breach = segment_safety(r.path, m.rects, m.margin_m)
     short = shortcut(r.path, obs) if r.success else r.path
     ratio = r.length_m / m.optimal_m if r.success else float("nan")
     ratio_s = path_length(short) / m.optimal_m if r.success else float("nan")
-    return MapResult(m.name, m.family, m.kind, bool(r.success), viol, breach, ratio, ratio_s, r.time_s, r.steps, len(short))
+    return MapResult(m.name, m.family, m.kind, bool(r.success), viol, breach, ratio, ratio_s, r.time_s, cpu, r.steps, len(short))
 
 
 def _task(args) -> MapResult:
@@ -89,6 +96,7 @@ def summarise(results: list[MapResult]) -> dict:
     ratios = np.array([r.ratio for r in ok])
     rs = np.array([r.ratio_short for r in ok])
     t = np.array([r.time_s for r in results]) * 1e3
+    c = np.array([r.cpu_s for r in results]) * 1e3
     pct = lambda a, q: float(np.percentile(a, q)) if len(a) else float("nan")  # noqa: E731
     return {
         "maps": n,
@@ -99,4 +107,5 @@ def summarise(results: list[MapResult]) -> dict:
         "ratio_p50": pct(ratios, 50), "ratio_p90": pct(ratios, 90),
         "short_p50": pct(rs, 50), "short_p90": pct(rs, 90),
         "time_p50_ms": pct(t, 50), "time_p90_ms": pct(t, 90),
+        "cpu_p50_ms": pct(c, 50), "cpu_p90_ms": pct(c, 90),
     }

@@ -201,3 +201,13 @@ def test_plan_command_shortcut_default_and_sensing(tmp_path):
     assert json.loads(r.output)["steps"] == len(json.loads(r.output)["path"]) - 1  # paper: no shortcut
     bad = CliRunner().invoke(app, ["plan", m2, "--sensing", "everything"])
     assert bad.exit_code == 2 and "sensing" in bad.output
+
+
+def test_cost_to_go_for_progress_checks():
+    fs, obs = _map2()
+    g = Planner(obs, fs.goal_ne, PlannerConfig(profile="guided", sensing="known", margin_m=2.0), fs.bounds)
+    p = Planner(obs, fs.goal_ne, PlannerConfig(profile="safe", margin_m=2.0), fs.bounds)
+    floor = np.array([50.0, 50.0])  # inside the cup: near in a straight line, far along the route
+    assert p.cost_to_go(floor) == pytest.approx(30.0)
+    assert g.cost_to_go(floor) > 60.0
+    assert g.cost_to_go(fs.goal_ne) == pytest.approx(0.0)
