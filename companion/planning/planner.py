@@ -173,6 +173,7 @@ class _Extended:
         obs = p.obstacles.visible(box)
         if self.known.sense(box) and self.cost is not None:
             self.cost.update(self.known.set)
+            self.history.clear()  # h changed: progress is measured afresh
         goal_in = bool(box[0] <= p.goal[0] <= box[2] and box[1] <= p.goal[1] <= box[3])
         if goal_in:
             ok = self.tester.clear(current, p.goal[None])[0] if cfg.checks_segments else obs.point_violations(p.goal[None])[0] == 0
