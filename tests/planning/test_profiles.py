@@ -211,3 +211,13 @@ def test_cost_to_go_for_progress_checks():
     assert p.cost_to_go(floor) == pytest.approx(30.0)
     assert g.cost_to_go(floor) > 60.0
     assert g.cost_to_go(fs.goal_ne) == pytest.approx(0.0)
+
+
+@pytest.mark.parametrize("profile", ["paper", "safe"])
+def test_sensing_does_not_change_paper_and_safe(profile):
+    """Their constraints and f2 only ever use the obstacles in the region: same path either way."""
+    fs = load_fences(ROOT / "geofences" / "map1.json")
+    obs = ObstacleSet.from_fences(fs)
+    a, b = (plan_path(obs, fs.start_ne, fs.goal_ne, PlannerConfig(profile=profile, sensing=s, max_steps=40),
+                      np.random.default_rng(1), fs.bounds) for s in ("region", "known"))
+    assert np.array_equal(a.path, b.path)
