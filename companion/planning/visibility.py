@@ -152,41 +152,73 @@ def ring_nodes(ring: np.ndarray, d: float) -> np.ndarray:
 
 def obstacle_nodes(obs: ObstacleSet, eps_m: float = EPS_M) -> np.ndarray:
     """All graph nodes (K, 2) of the inflated exclusion zones (margin + eps), before pruning."""
+    return _nodes_with_neighbours(obs, eps_m)[0]
+
+
+def _nodes_with_neighbours(obs: ObstacleSet, eps_m: float = EPS_M) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Nodes (K, 2) and, for rectangle nodes, their two neighbours on the rectangle's octagon
+    (K, 2) each (NaN for other nodes): a shortest path bends at a node only along a line that
+    leaves both neighbours on one side (the bitangent rule), which prunes most node pairs."""
     d = obs.margin_m + eps_m
-    parts = []
+    parts, prevs, nexts = [], [], []
     r = obs.rects
     if len(r):
-        # per corner (cx, cy) with outward signs (sx, sy): (cx + sx·d, cy + sy·d·tan π/8) and swapped
+        # per corner (cx, cy) with outward signs (sx, sy): (cx + sx·d, cy + sy·d·tan π/8) and swapped,
+        # listed counter-clockwise round the octagon
         sx = np.array([-1.0, 1.0, 1.0, -1.0])
         sy = np.array([-1.0, -1.0, 1.0, 1.0])
         cx = np.where(sx < 0, r[:, None, 0], r[:, None, 2])
         cy = np.where(sy < 0, r[:, None, 1], r[:, None, 3])
         n1 = np.stack([cx + sx * d, cy + sy * d * _TAN8], -1)
         n2 = np.stack([cx + sx * d * _TAN8, cy + sy * d], -1)
-        parts.append(np.concatenate([n1, n2], axis=1).reshape(-1, 2))
+        octo = np.stack([n1[:, 0], n2[:, 0], n2[:, 1], n1[:, 1], n1[:, 2], n2[:, 2], n2[:, 3], n1[:, 3]], axis=1)  # (R, 8, 2)
+        parts.append(octo.reshape(-1, 2))
+        prevs.append(np.roll(octo, 1, axis=1).reshape(-1, 2))
+        nexts.append(np.roll(octo, -1, axis=1).reshape(-1, 2))
+    other = []
     for ring in obs.polys.rings:
-        parts.append(ring_nodes(ring, d))
+        other.append(ring_nodes(ring, d))
     k = 16
     for c in obs.circles:
         rad = (c[2] + d) / math.cos(math.pi / k)
         t = np.arange(k) * (2 * math.pi / k)
-        parts.append(np.column_stack([c[0] + rad * np.cos(t), c[1] + rad * np.sin(t)]))
+        other.append(np.column_stack([c[0] + rad * np.cos(t), c[1] + rad * np.sin(t)]))
     for ring in obs.incl_polys.rings:  # reflex corners of the operating area, offset inwards
-        parts.append(ring_nodes(np.asarray(ring)[::-1], d))
-    return np.vstack(parts) if parts else np.zeros((0, 2))
+        other.append(ring_nodes(np.asarray(ring)[::-1], d))
+    if other:
+        o = np.vstack(other)
+        parts.append(o)
+        prevs.append(np.full_like(o, np.nan))
+        nexts.append(np.full_like(o, np.nan))
+    if not parts:
+        z = np.zeros((0, 2))
+        return z, z, z
+    return np.vstack(parts), np.vstack(prevs), np.vstack(nexts)
 
 
 def free_nodes(obs: ObstacleSet, bounds=None, eps_m: float = EPS_M) -> np.ndarray:
     """:func:`obstacle_nodes` that are free (outside every inflated zone, inside the area and
     the bounds)."""
-    nodes = obstacle_nodes(obs, eps_m)
+    return _free_nodes(obs, bounds, eps_m)[0]
+
+
+def _free_nodes(obs: ObstacleSet, bounds=None, eps_m: float = EPS_M):
+    nodes, prev, nxt = _nodes_with_neighbours(obs, eps_m)
     if not len(nodes):
-        return nodes
+        return nodes, prev, nxt
     keep = obs.point_violations(nodes) == 0
     if bounds is not None:
         b = np.asarray(bounds, dtype=float)
         keep &= (nodes[:, 0] >= b[0]) & (nodes[:, 0] <= b[2]) & (nodes[:, 1] >= b[1]) & (nodes[:, 1] <= b[3])
-    return nodes[keep]
+    return nodes[keep], prev[keep], nxt[keep]
+
+
+def _tangent(u: np.ndarray, v: np.ndarray, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """(M,) bool: the line u→v leaves u's neighbours p and q on one side (or has none)."""
+    w = v - u
+    s1 = w[:, 0] * (p[:, 1] - u[:, 1]) - w[:, 1] * (p[:, 0] - u[:, 0])
+    s2 = w[:, 0] * (q[:, 1] - u[:, 1]) - w[:, 1] * (q[:, 0] - u[:, 0])
+    return ~(s1 * s2 < -1e-12)  # NaN neighbours compare False: no pruning
 
 
 # ---- the graph -------------------------------------------------------------------------------
@@ -207,14 +239,19 @@ def dijkstra_dense(w: np.ndarray, source: int) -> np.ndarray:
     return dist
 
 
-def visibility_edges(nodes: np.ndarray, tester: SegmentTester) -> np.ndarray:
-    """Dense (V, V) edge lengths between mutually visible nodes (``inf`` elsewhere)."""
+def visibility_edges(nodes: np.ndarray, tester: SegmentTester, prev: np.ndarray | None = None,
+                     nxt: np.ndarray | None = None) -> np.ndarray:
+    """Dense (V, V) edge lengths between mutually visible nodes (``inf`` elsewhere); with the
+    nodes' octagon neighbours ``prev``/``nxt`` (V, 2, NaN for none) only bitangent pairs."""
     v = len(nodes)
     w = np.full((v, v), np.inf)
     np.fill_diagonal(w, 0.0)
     if v < 2:
         return w
     i, j = np.triu_indices(v, 1)
+    if prev is not None and nxt is not None:
+        keep = _tangent(nodes[i], nodes[j], prev[i], nxt[i]) & _tangent(nodes[j], nodes[i], prev[j], nxt[j])
+        i, j = i[keep], j[keep]
     ok = tester.clear(nodes[i], nodes[j])
     i, j = i[ok], j[ok]
     d = np.hypot(*(nodes[i] - nodes[j]).T)
@@ -237,8 +274,10 @@ class GoalGraph:
     def build(cls, obstacles: ObstacleSet, goal, bounds=None, eps_m: float = EPS_M) -> "GoalGraph":
         goal = np.asarray(goal, dtype=float).reshape(2)
         tester = SegmentTester(obstacles)
-        nodes = np.vstack([goal[None], free_nodes(obstacles, bounds, eps_m)])
-        w = visibility_edges(nodes, tester)
+        fn, fp, fq = _free_nodes(obstacles, bounds, eps_m)
+        nan = np.full((1, 2), np.nan)
+        nodes = np.vstack([goal[None], fn])
+        w = visibility_edges(nodes, tester, np.vstack([nan, fp]), np.vstack([nan, fq]))
         dist = dijkstra_dense(w, 0)
         keep = np.isfinite(dist)
         return cls(goal, nodes[keep], dist[keep], tester)
