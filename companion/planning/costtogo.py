@@ -86,14 +86,21 @@ class CostToGo:
         hi = np.maximum(span[2:], used.max(axis=0)) if len(used) else span[2:]
         tester = self.graph.local_tester(lo, hi)
         pts = np.stack(np.meshgrid(gx, gy, indexing="ij"), -1).reshape(-1, 2)
-        key = None
         if self.bounds is not None:
-            key = (step, i0, j0)
-            cache = self._cache.setdefault(step, {})
-            ii = np.repeat(np.arange(len(gx)) + i0, len(gy))
-            jj = np.tile(np.arange(len(gy)) + j0, len(gx))
-            known = np.array([cache.get((a, c), np.nan) for a, c in zip(ii.tolist(), jj.tolist())])
+            cache = self._cache.get(step)
+            if cache is None:
+                b = np.asarray(self.bounds, dtype=float)
+                shape = (int(math.ceil((b[2] - b[0]) / step)) + 2, int(math.ceil((b[3] - b[1]) / step)) + 2)
+                cache = self._cache[step] = np.full(shape, np.nan)
+            ii = np.arange(len(gx)) + i0
+            jj = np.arange(len(gy)) + j0
+            if ii[0] < 0 or jj[0] < 0 or ii[-1] >= cache.shape[0] or jj[-1] >= cache.shape[1]:
+                cache = None  # a box beyond the bounds: no reuse
+                known = np.full(len(pts), np.nan)
+            else:
+                known = cache[np.ix_(ii, jj)].ravel()
         else:
+            cache = None
             known = np.full(len(pts), np.nan)
         todo = np.isnan(known)
         vals = known.copy()
@@ -103,9 +110,10 @@ class CostToGo:
             if free.any():
                 v[free] = self.graph.cost(pts[todo][free], subset, tester=tester)
             vals[todo] = v
-            if key is not None:
-                for a, c, val in zip(ii[todo].tolist(), jj[todo].tolist(), v.tolist()):
-                    cache[(a, c)] = val
+            if cache is not None:
+                sub = cache[np.ix_(ii, jj)].ravel()
+                sub[todo] = v
+                cache[np.ix_(ii, jj)] = sub.reshape(len(ii), len(jj))
         vals = _extend(vals.reshape(len(gx), len(gy)), float(gx[1] - gx[0]), float(gy[1] - gy[0]))
         self._grid = (span, gx, gy, vals, subset, tester)
 
