@@ -21,7 +21,7 @@ from typing import Sequence
 
 import numpy as np
 
-from companion.geo.formats._common import atomic_write
+from companion.fileio import atomic_write
 
 Value = float | int | str
 

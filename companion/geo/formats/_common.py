@@ -13,13 +13,13 @@ import logging
 import math
 import os
 import re
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from companion.errors import ConfigError, FenceFileError
+from companion.fileio import atomic_write  # noqa: F401  (re-exported for the writers)
 from companion.geo.fences import FenceSet, Zone, open_ring
 from companion.geo.frames import LocalFrame
 
@@ -283,24 +283,3 @@ def signed_area(x: np.ndarray, y: np.ndarray) -> float:
 # --------------------------------------------------------------------------- writing
 
 
-def atomic_write(path: str | os.PathLike, text: str) -> None:
-    """Write ``text`` to ``path`` atomically: a temporary file in the same directory, fsync,
-    then ``os.replace``. On any error the temporary file is removed and ``path`` is untouched."""
-    target = Path(path)
-    directory = target.parent if str(target.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=directory)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, target)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
