@@ -191,16 +191,18 @@ async def fly_async(opts: FlyOptions, fences: FenceSet | None = None, on_ready: 
 
 
 # ---------------------------------------------------------------------------- CLI-facing functions
-def planner_config(profile: str = "safe", bees: int = 40, iters: int = 8, max_steps: int = 200, region: float = 10.0,
+def planner_config(profile: str = "guided", bees: int = 40, iters: int = 8, max_steps: int = 200, region: float = 10.0,
                    weights: str | tuple[float, float, float] = (1.0, 0.2, 0.03), distance: str = "ray",
-                   margin: float = 2.0, limit: int | None = None) -> PlannerConfig:
+                   margin: float = 2.0, limit: int | None = None, sensing: str = "known") -> PlannerConfig:
+    """The flight planner: by default `guided` over every fence known in advance (issue 6; the
+    `safe` profile is trapped by concave fences such as map #2's cup), 2 m margin."""
     if isinstance(weights, str):
         try:
             weights = tuple(float(w) for w in weights.split(","))  # type: ignore[assignment]
         except ValueError:
             raise BeelineError(f"--weights: expected 'w1,w2,w3', got {weights!r}") from None
     return PlannerConfig(bees=bees, iters=iters, max_steps=max_steps, region_m=region, weights=tuple(weights),  # type: ignore[arg-type]
-                         distance=distance, margin_m=margin, profile=profile, limit=limit)  # type: ignore[arg-type]
+                         distance=distance, margin_m=margin, profile=profile, limit=limit, sensing=sensing)  # type: ignore[arg-type]
 
 
 def print_summary(result: MissionResult, extra: dict | None = None, file=None) -> None:
