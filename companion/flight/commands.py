@@ -239,7 +239,8 @@ def fly_command(
     mission_from_vehicle: bool = False,
     alt: float = 10.0,
     then: str = "land",
-    profile: str = "safe",
+    profile: str = "guided",
+    sensing: str = "known",
     bees: int = 40,
     iters: int = 8,
     max_steps: int = 200,
@@ -271,7 +272,7 @@ def fly_command(
             raise BeelineError("give --fences FILE or --fences-from-vehicle, not both")
         if setpoint_frame not in ("auto", "local", "global"):
             raise BeelineError(f"--setpoint-frame must be auto, local or global, got {setpoint_frame!r}")
-        pcfg = planner_config(profile, bees, iters, max_steps, region, weights, distance, margin)
+        pcfg = planner_config(profile, bees, iters, max_steps, region, weights, distance, margin, sensing=sensing)
         mcfg = MissionConfig(
             alt_m=alt, rate_hz=rate, acceptance_m=acceptance, then=then, margin_m=margin, planner=pcfg, seed=seed,  # type: ignore[arg-type]
             failsafe=FailsafeConfig(link_loss_s=link_loss_timeout, on_link_loss=on_link_loss, stuck_retries=stuck_retries),  # type: ignore[arg-type]

@@ -55,7 +55,7 @@ class MissionConfig:
     stale_s: float = 5.0
     then: Then = "land"
     margin_m: float = 2.0
-    planner: PlannerConfig = field(default_factory=lambda: PlannerConfig(profile="safe", margin_m=2.0))
+    planner: PlannerConfig = field(default_factory=lambda: PlannerConfig(profile="guided", sensing="known", margin_m=2.0))
     seed: int = 0
     failsafe: FailsafeConfig = field(default_factory=FailsafeConfig)
     status: bool = False
@@ -325,8 +325,11 @@ class MissionRunner:
                     retries_left = await self._stuck(self.stuck.stuck_reason(), retries_left, alt_m)
                 await asyncio.sleep(period)
                 continue
-            self.stuck.observe(d)
             step = await self.planner.step(goal, cur, previous)
+            # progress along the planner's own route measure when it has one (guided), else
+            # the straight line: leaving a cup moves away from the goal but closer along the route
+            progress = step.cost_to_go_m if math.isfinite(step.cost_to_go_m) else d
+            self.stuck.observe(progress)
             self.result.plan_times_s.append(step.time_s)
             self.result.cycles += 1
             self._last_plan_s = step.time_s
@@ -337,7 +340,7 @@ class MissionRunner:
             if not ok:
                 self.stuck.infeasible_step()
             else:
-                self.stuck.feasible(d)
+                self.stuck.feasible(progress)
                 if v.commanding:
                     v.set_setpoint(step.next_ne, alt_m)
                     self.result.targets_ne.append([float(x) for x in step.next_ne])

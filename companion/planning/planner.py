@@ -31,7 +31,10 @@ Bounds = tuple[float, float, float, float]
 @dataclass(frozen=True, slots=True)
 class Step:
     """Outcome of one planning step. ``next_ne`` (2,) is where to go (the current position when
-    no feasible candidate was found); ``phi`` is Φ at ``next_ne``."""
+    no feasible candidate was found); ``phi`` is Φ at ``next_ne``. ``cost_to_go_m`` is the
+    planner's own distance from the step's start to the goal (the `guided` route length over
+    the obstacles known so far), NaN where that is just the straight line — progress checks
+    should prefer it: leaving a cup moves away from the goal but closer along the route."""
 
     next_ne: np.ndarray
     reached_goal: bool
@@ -41,6 +44,7 @@ class Step:
     visible: int
     time_s: float
     reason: str = ""
+    cost_to_go_m: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -183,6 +187,7 @@ class _Extended:
             self.cost.prepare(box, obs, cfg.region_m)
         here = float(self.goal_term(current[None])[0])
         self.history.append(here)
+        h_here = here if self.cost is not None else float("nan")
         weights = cfg.weights
         if cfg.adaptive:
             clearance = float(np.min(obs.distances(current[None]))) - obs.margin_m if obs.count else float("inf")
@@ -199,10 +204,11 @@ class _Extended:
         res = cabc_minimise(problem.evaluate, box[:2], box[2:], cfg.bees, cfg.iters, rng, cfg.scout_limit)
         dt = time.perf_counter() - t0
         if not res.feasible_found:
-            return Step(current.copy(), False, False, float("nan"), res.evaluations, obs.count, dt, "no feasible candidate in the region")
+            return Step(current.copy(), False, False, float("nan"), res.evaluations, obs.count, dt,
+                        "no feasible candidate in the region", h_here)
         if self.memory is not None:
             self.memory.visit(current)
-        return Step(res.x, False, True, res.phi, res.evaluations, obs.count, time.perf_counter() - t0)
+        return Step(res.x, False, True, res.phi, res.evaluations, obs.count, time.perf_counter() - t0, "", h_here)
 
 
 def check_scenario(obstacles: ObstacleSet, start, goal, bounds: Bounds | None = None) -> None:
