@@ -40,6 +40,8 @@ class _Polygons:
     starts: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.intp))
     bbox: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
     rings: tuple[np.ndarray, ...] = ()
+    convex: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    is_box: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
 
     @classmethod
     def from_rings(cls, rings: list[np.ndarray]) -> "_Polygons":
@@ -52,7 +54,9 @@ class _Polygons:
         owner = np.repeat(np.arange(len(rings)), counts)
         starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.intp)
         bbox = np.array([[r[:, 0].min(), r[:, 1].min(), r[:, 0].max(), r[:, 1].max()] for r in rings])
-        return cls(a, b, owner, starts, bbox, tuple(rings))
+        convex = np.array([_is_convex(r) for r in rings])
+        is_box = np.array([_is_axis_box(r) for r in rings])
+        return cls(a, b, owner, starts, bbox, tuple(rings), convex, is_box)
 
     @property
     def count(self) -> int:
@@ -79,6 +83,20 @@ class _Polygons:
     def boundary_distance(self, p: np.ndarray) -> np.ndarray:
         """(N, P) Euclidean distance from each point to each polygon's boundary."""
         return self.reduce_min(_point_segment_distance(p[:, None, :], self.a[None], self.b[None]))
+
+
+def _is_convex(ring: np.ndarray) -> bool:
+    """A counter-clockwise ring with no right turn."""
+    d = np.roll(ring, -1, axis=0) - ring
+    cross = d[:, 0] * np.roll(d[:, 1], -1) - d[:, 1] * np.roll(d[:, 0], -1)
+    return bool(np.all(cross >= -1e-12 * max(float(np.abs(d).max()), 1.0) ** 2))
+
+
+def _is_axis_box(ring: np.ndarray) -> bool:
+    if len(ring) != 4:
+        return False
+    d = np.roll(ring, -1, axis=0) - ring
+    return bool(np.all(np.min(np.abs(d), axis=1) == 0.0))
 
 
 def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -261,11 +279,22 @@ class ObstacleSet:
         p = np.asarray(p, dtype=float).reshape(-1, 2)
         out = np.zeros(len(p), dtype=bool)
         m = self.margin_m
-        if self.incl_polys.count:
-            inside = self.incl_polys.inside(p)
-            if m > 0:
-                inside &= self.incl_polys.boundary_distance(p) >= m
-            out |= ~inside.all(axis=1)
+        P = self.incl_polys
+        if P.count:
+            boxes = P.is_box
+            if boxes.any():  # an axis-aligned operating area (map bounds): the shrunk box, exactly
+                bb = P.bbox[boxes]
+                x, y = p[:, 0:1], p[:, 1:2]
+                if m > 0:
+                    ok = (x - bb[:, 0] >= m) & (bb[:, 2] - x >= m) & (y - bb[:, 1] >= m) & (bb[:, 3] - y >= m)
+                else:
+                    ok = (x > bb[:, 0]) & (x < bb[:, 2]) & (y > bb[:, 1]) & (y < bb[:, 3])
+                out |= ~ok.all(axis=1)
+            if not boxes.all():
+                inside = P.inside(p)
+                if m > 0:
+                    inside &= P.boundary_distance(p) >= m
+                out |= ~inside[:, ~boxes].all(axis=1)
         if len(self.incl_circles):
             out |= ~(_circle_signed(p, self.incl_circles) <= -m).all(axis=1)
         return out
@@ -447,7 +476,10 @@ class ObstacleSet:
         out = self.outside_area(a) | self.outside_area(b)
         m = self.margin_m
         P = self.incl_polys
-        if P.count:
+        # a convex zone shrunk by the margin is convex: a segment between two points inside it
+        # stays inside, so only non-convex inclusion zones need the edge tests below.
+        if P.count and not P.convex.all():
+            P = P.subset(~P.convex)
             if m > 0:
                 d = P.reduce_min(_segment_segment_distance(a[:, None], b[:, None], P.a[None], P.b[None]))
                 out |= (d < m).any(axis=1)

@@ -240,3 +240,21 @@ def test_inclusion_zone_area():
     np.testing.assert_array_equal(obs.point_violations(p), [0, 1, 1, 0])
     a = np.array([[50.0, 50.0]])
     np.testing.assert_array_equal(obs.segments_clear(np.repeat(a, 2, 0), np.array([[90, 90], [50, 99]])), [True, False])
+
+
+@settings(max_examples=80, deadline=None)
+@given(poly=star_polygons(), a=points, b=points, m=st.sampled_from([0.5, 2.0]))
+def test_segments_leave_inclusion_zone_match_shapely(poly, a, b, m):
+    """Leaving an inclusion zone (convex or not) shrunk by the margin, against shapely."""
+    zone = Zone("inclusion", "polygon", poly.vertices_ne)
+    obs = ObstacleSet.from_zones([zone], margin_m=m)
+    n = min(len(a), len(b))
+    a, b = a[:n], b[:n]
+    g = exact_geom(zone)
+    got = obs.segments_leave_area(a, b)
+    for i in range(n):
+        seg = shapely.LineString([a[i], b[i]]) if not np.array_equal(a[i], b[i]) else shapely.Point(a[i])
+        d = float(g.exterior.distance(seg))  # exact: the segment stays in the shrunk zone iff it is
+        assume(abs(d - m) > EPS and d > EPS)  # inside the zone and >= m from its border
+        expect = not (g.contains(seg) and d >= m)
+        assert bool(got[i]) == expect, (i, a[i], b[i])
