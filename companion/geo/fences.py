@@ -20,6 +20,10 @@ import numpy as np
 from companion.geo.frames import LocalFrame
 
 Role = Literal["exclusion", "inclusion"]
+
+#: How far (metres) a rectangle's edges may deviate from the axes and still count as an
+#: axis-aligned rectangle (its bounding box is then used, which only ever grows it).
+AXIS_RECT_TOL_M = 1e-3
 Kind = Literal["polygon", "circle"]
 
 
@@ -45,14 +49,16 @@ class Zone:
 
     @property
     def is_axis_rect(self) -> bool:
-        """True for a 4-vertex polygon whose edges are all parallel to the axes."""
+        """True for a 4-vertex polygon whose edges are all parallel to the axes within
+        ``AXIS_RECT_TOL_M``. Such a zone is treated as its bounding box, which contains it (never
+        smaller than the zone): a rectangle drawn in the local frame and re-projected onto the
+        vehicle's origin turns by ~1e-7 rad, and should stay on the fast rectangle path."""
         if self.kind != "polygon" or len(self.vertices_ne) != 4:
             return False
         v = self.vertices_ne
         d = np.roll(v, -1, axis=0) - v
-        scale = max(float(np.ptp(v[:, 0])), float(np.ptp(v[:, 1])), 1.0)
-        return bool(np.all(np.min(np.abs(d), axis=1) <= 1e-9 * scale)) and bool(
-            np.all(np.abs(d[:, 0]) + np.abs(d[:, 1]) > 0)
+        return bool(np.all(np.min(np.abs(d), axis=1) <= AXIS_RECT_TOL_M)) and bool(
+            np.all(np.abs(d[:, 0]) + np.abs(d[:, 1]) > 10 * AXIS_RECT_TOL_M)
         )
 
     def bbox(self) -> tuple[float, float, float, float]:

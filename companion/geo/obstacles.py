@@ -93,6 +93,7 @@ def _is_convex(ring: np.ndarray) -> bool:
 
 
 def _is_axis_box(ring: np.ndarray) -> bool:
+    """An exactly axis-aligned rectangle (an inclusion zone is never replaced by a larger box)."""
     if len(ring) != 4:
         return False
     d = np.roll(ring, -1, axis=0) - ring
