@@ -94,6 +94,8 @@ def run_bench(what: str = "all", quick: bool = False) -> int:
         print(f"error: unknown bench section {what!r} (all, step, path, experiments, suite)")
         return 2
     con = Console()
+    if not con.is_terminal:  # piped into a file: do not squeeze the tables into 80 columns
+        con = Console(width=160)
     con.print(f"machine: {_machine()}")
     reps = 100 if quick else 400
     if what in ("all", "step"):
