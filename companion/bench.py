@@ -86,7 +86,8 @@ def bench_path(map_name: str, weights=(1.0, 0.2, 0.03), profile: str = "paper", 
     }
 
 
-def run_bench(what: str = "all", quick: bool = False) -> int:
+def run_bench(what: str = "all", quick: bool = False, profile: str | None = None, sensing: str | None = None) -> int:
+    """Print the chosen sections; ``profile``/``sensing`` narrow the suite section."""
     from rich.console import Console
     from rich.table import Table
 
@@ -139,6 +140,6 @@ def run_bench(what: str = "all", quick: bool = False) -> int:
             if what == "suite":
                 con.print("suite: not available in this build")
         else:
-            for table in bench_suite_rows(quick=quick):
+            for table in bench_suite_rows(quick=quick, profile=profile, sensing=sensing):
                 con.print(table)
     return 0

@@ -236,23 +236,15 @@ def bench(
     """Measure the planner: one step by N and obstacle count, whole paths, evaluations/s, experiment rows,
     the benchmark suite (success, safety, path ratio to the optimum, plan time per family)."""
     from companion.bench import run_bench
+    from companion.errors import BeelineError
 
-    if what == "suite" and (profile is not None or sensing is not None):
-        from rich.console import Console
-
-        from companion.errors import BeelineError
-        from companion.suite.bench import bench_suite_rows
-
-        con = Console()
-        try:
-            for table in bench_suite_rows(quick=quick, profile=profile, sensing=sensing):
-                con.print(table)
-        except BeelineError as exc:
-            _fail(str(exc))
-        raise typer.Exit(0)
-    if profile is not None or sensing is not None:
+    if what != "suite" and (profile is not None or sensing is not None):
         _fail("--profile and --sensing apply to `beeline bench suite` only")
-    raise typer.Exit(run_bench(what, quick=quick))
+    try:
+        code = run_bench(what, quick=quick, profile=profile, sensing=sensing)
+    except BeelineError as exc:
+        _fail(str(exc))
+    raise typer.Exit(code)
 
 
 def main() -> None:
