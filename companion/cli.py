@@ -99,7 +99,7 @@ def fences_show(
     from companion.geo.formats import load_fences
 
     try:
-        fs = load_fences(file)
+        fs = load_fences(_shipped(file))
     except BeelineError as exc:
         _fail(str(exc))
     print(describe_fences(fs))
@@ -120,7 +120,7 @@ def fences_convert(
     from companion.geo.formats import load_fences, save_fences
 
     try:
-        save_fences(load_fences(src), dst)
+        save_fences(load_fences(_shipped(src)), dst)
     except BeelineError as exc:
         _fail(str(exc))
     print(f"wrote {dst}")
