@@ -255,6 +255,7 @@ def test_segments_leave_inclusion_zone_match_shapely(poly, a, b, m):
     for i in range(n):
         seg = shapely.LineString([a[i], b[i]]) if not np.array_equal(a[i], b[i]) else shapely.Point(a[i])
         d = float(g.exterior.distance(seg))  # exact: the segment stays in the shrunk zone iff it is
-        assume(abs(d - m) > EPS and d > EPS)  # inside the zone and >= m from its border
+        if abs(d - m) <= EPS or d <= EPS:  # inside the zone and >= m from its border
+            continue  # grazing the border: a rounding matter, not the algorithm's
         expect = not (g.contains(seg) and d >= m)
         assert bool(got[i]) == expect, (i, a[i], b[i])
