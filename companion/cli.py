@@ -193,7 +193,7 @@ def sim(ctx: typer.Context) -> None:
     """The SITL-style mock vehicle (same as `python -m sim`; `beeline sim --help` lists its options)."""
     from sim.cli import main as sim_main
 
-    raise typer.Exit(sim_main(list(ctx.args)))
+    raise typer.Exit(sim_main(list(ctx.args), prog="beeline sim"))
 
 
 @app.command()
