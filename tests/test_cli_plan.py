@@ -107,3 +107,11 @@ def test_help_lists_every_command():
     r = runner.invoke(app, ["--help"])
     for cmd in ("plan", "fences", "fly", "demo", "sim", "plot", "experiment", "bench"):
         assert cmd in r.stdout
+
+
+def test_beeline_sim_help_documents_the_mock_vehicle():
+    r = beeline("sim", "--help")
+    assert r.returncode == 0
+    assert r.stdout.startswith("usage: beeline sim")
+    for opt in ("--dialect", "--out", "--listen", "--speedup", "--fences", "--loss", "--outage", "--require-signing"):
+        assert opt in r.stdout
