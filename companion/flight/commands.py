@@ -107,16 +107,15 @@ def _legs_from_items(items: list[transfer.MissionItem], vehicle: Vehicle) -> Leg
 
 
 async def _fences(opts: FlyOptions, vehicle: Vehicle, preloaded: FenceSet | None) -> FenceSet:
-    from companion.geo.formats import FenceItem, fence_items, fences_from_items, load_fences
+    from companion.geo.formats import fence_items, fences_from_items, load_fences
 
     frame = vehicle.frame
     if preloaded is not None:
-        fences = preloaded.with_frame(frame) if preloaded.frame is not None else preloaded.with_frame(frame)
+        fences = preloaded.with_frame(frame)
     elif opts.fences_from_vehicle:
         items = await vehicle.download(transfer.FENCE)
         fences = fences_from_items(
-            [FenceItem(it.command, it.param1, it.param2, it.param3, it.param4, it.lat_e7, it.lon_e7, it.alt_m, it.frame)
-             for it in items], frame)
+            [it.to_fence_item() for it in items], frame)
         log.info("fences downloaded from the vehicle: %d items, %d zones", len(items), len(fences.zones))
     elif opts.fences is not None:
         fences = load_fences(opts.fences, frame)
@@ -125,10 +124,7 @@ async def _fences(opts: FlyOptions, vehicle: Vehicle, preloaded: FenceSet | None
     else:
         fences = FenceSet(frame=frame, source="none")
     if opts.upload_fences and not opts.fences_from_vehicle and fences.zones:
-        items = [transfer.MissionItem(seq=i, frame=fi.frame, command=fi.command, param1=fi.param1, param2=fi.param2,
-                                      lat_e7=fi.lat_e7, lon_e7=fi.lon_e7, alt_m=fi.alt_m, current=int(i == 0),
-                                      autocontinue=0, mission_type=transfer.FENCE)
-                 for i, fi in enumerate(fence_items(fences))]
+        items = [transfer.MissionItem.from_fence_item(i, fi) for i, fi in enumerate(fence_items(fences))]
         await vehicle.upload(items, transfer.FENCE)
     return fences
 
@@ -197,10 +193,9 @@ def planner_config(profile: str = "guided", bees: int = 40, iters: int = 8, max_
     """The flight planner: by default `guided` over every fence known in advance (issue 6; the
     `safe` profile is trapped by concave fences such as map #2's cup), 2 m margin."""
     if isinstance(weights, str):
-        try:
-            weights = tuple(float(w) for w in weights.split(","))  # type: ignore[assignment]
-        except ValueError:
-            raise BeelineError(f"--weights: expected 'w1,w2,w3', got {weights!r}") from None
+        from companion.planning.offline import parse_weights
+
+        weights = parse_weights(weights)
     return PlannerConfig(bees=bees, iters=iters, max_steps=max_steps, region_m=region, weights=tuple(weights),  # type: ignore[arg-type]
                          distance=distance, margin_m=margin, profile=profile, limit=limit, sensing=sensing)  # type: ignore[arg-type]
 
@@ -274,7 +269,7 @@ def fly_command(
             raise BeelineError(f"--setpoint-frame must be auto, local or global, got {setpoint_frame!r}")
         pcfg = planner_config(profile, bees, iters, max_steps, region, weights, distance, margin, sensing=sensing)
         mcfg = MissionConfig(
-            alt_m=alt, rate_hz=rate, acceptance_m=acceptance, then=then, margin_m=margin, planner=pcfg, seed=seed,  # type: ignore[arg-type]
+            alt_m=alt, rate_hz=rate, acceptance_m=acceptance, then=then, planner=pcfg, seed=seed,  # type: ignore[arg-type]
             failsafe=FailsafeConfig(link_loss_s=link_loss_timeout, on_link_loss=on_link_loss, stuck_retries=stuck_retries),  # type: ignore[arg-type]
             status=not quiet, time_scale=time_scale,
         )

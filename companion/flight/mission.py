@@ -54,7 +54,6 @@ class MissionConfig:
     alt_acceptance_m: float = 1.0
     stale_s: float = 5.0
     then: Then = "land"
-    margin_m: float = 2.0
     planner: PlannerConfig = field(default_factory=lambda: PlannerConfig(profile="guided", sensing="known", margin_m=2.0))
     seed: int = 0
     failsafe: FailsafeConfig = field(default_factory=FailsafeConfig)
@@ -68,6 +67,11 @@ class MissionConfig:
     #: Run the planning steps in a worker process (True) or a worker thread (False: for
     #: environments without processes; the numpy step then shares the GIL with the stream).
     planner_process: bool = True
+
+    @property
+    def margin_m(self) -> float:
+        """The safety margin around every zone: the planner's, so obstacles and planner agree."""
+        return self.planner.margin_m
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.alt_m) and self.alt_m > 0):

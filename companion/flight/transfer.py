@@ -14,6 +14,7 @@ import asyncio
 import contextlib
 import logging
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
@@ -21,6 +22,9 @@ from companion.flight.errors import MissionTransferError
 from companion.mavlink.link import Link
 
 log = logging.getLogger(__name__)
+
+if TYPE_CHECKING:
+    from companion.geo.formats import FenceItem
 
 MISSION = mav2.MAV_MISSION_TYPE_MISSION
 FENCE = mav2.MAV_MISSION_TYPE_FENCE
@@ -53,6 +57,19 @@ class MissionItem:
             param4=m.param4, lat_e7=m.x, lon_e7=m.y, alt_m=m.z, current=m.current, autocontinue=m.autocontinue,
             mission_type=getattr(m, "mission_type", MISSION),
         )
+
+    @classmethod
+    def from_fence_item(cls, seq: int, fi: "FenceItem") -> "MissionItem":
+        """A fence item (5001–5004) as item ``seq`` of a MAV_MISSION_TYPE_FENCE upload."""
+        return cls(seq=seq, frame=fi.frame, command=fi.command, param1=fi.param1, param2=fi.param2, param3=fi.param3,
+                   param4=fi.param4, lat_e7=fi.lat_e7, lon_e7=fi.lon_e7, alt_m=fi.alt_m, current=int(seq == 0),
+                   autocontinue=0, mission_type=FENCE)
+
+    def to_fence_item(self) -> "FenceItem":
+        from companion.geo.formats import FenceItem
+
+        return FenceItem(self.command, self.param1, self.param2, self.param3, self.param4, self.lat_e7, self.lon_e7,
+                         self.alt_m, self.frame)
 
     def to_msg(self, target: tuple[int, int]):
         return mav2.MAVLink_mission_item_int_message(

@@ -43,8 +43,7 @@ def reachable(obstacles: ObstacleSet, start, goal, bounds=None) -> bool:
         return True
     start = np.asarray(start, dtype=float)
     goal = np.asarray(goal, dtype=float)
-    pad = 50.0 + float(np.max(np.abs(np.concatenate([start, goal]))))
-    free = free_space(obstacles, bounds, pad_m=pad) if bounds is not None else _padded(obstacles, start, goal)
+    free = free_space(obstacles, bounds) if bounds is not None else _padded(obstacles, start, goal)
     ps, pg = shapely.Point(start), shapely.Point(goal)
     for part in getattr(free, "geoms", [free]):
         if part.intersects(ps):

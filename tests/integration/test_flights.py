@@ -39,7 +39,7 @@ KEY = bytes(range(1, 33))
 
 def mission_cfg(dialect: str = "ardupilot", **kw) -> MissionConfig:
     fs = kw.pop("failsafe", FailsafeConfig())
-    return MissionConfig(planner=PlannerConfig(profile="safe", margin_m=MARGIN_M), margin_m=MARGIN_M,
+    return MissionConfig(planner=PlannerConfig(profile="safe", margin_m=MARGIN_M),
                          time_scale=speedup(dialect), failsafe=fs, **kw)
 
 
