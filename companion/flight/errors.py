@@ -14,6 +14,9 @@ EXIT_REJECTED = 4        # the autopilot refused a command (arm, mode, takeoff .
 EXIT_PILOT = 5           # the pilot took over (mode changed away from GUIDED/OFFBOARD)
 EXIT_STUCK = 6           # the planner found no feasible step / made no progress
 EXIT_SIGNING = 7         # the vehicle requires MAVLink 2 signing and ignores us
+EXIT_BREACH = 8          # a zone was breached (vehicle FENCE_STATUS / STATUSTEXT, or the measured track): never success
+EXIT_POSITION = 9        # the position estimate could not be trusted (GPS/EKF health, a jump) and did not recover
+EXIT_FENCES = 10         # the vehicle refused the fence upload, or holds no zones and --allow-no-fences was not given
 EXIT_INTERRUPTED = 130   # Ctrl-C: the vehicle was told to hold
 
 
@@ -92,6 +95,25 @@ class MissionTransferError(FlightError):
     """A mission / fence / rally upload or download failed (NACK, timeout, bad sequence)."""
 
     exit_code = EXIT_LINK
+
+
+class BreachDetected(FlightError):
+    """The vehicle reported a fence breach, or the measured track entered a zone."""
+
+    exit_code = EXIT_BREACH
+
+
+class PositionUntrusted(FlightError):
+    """The position estimate stayed untrustworthy (no 3D fix, EKF/GPS unhealthy, a jump the
+    vehicle cannot have flown) for longer than the companion waits; the vehicle was told to hold."""
+
+    exit_code = EXIT_POSITION
+
+
+class FenceError(FlightError):
+    """The vehicle refused the fence upload (e.g. MAV_MISSION_NO_SPACE), or has no zones to fly around."""
+
+    exit_code = EXIT_FENCES
 
 
 class Interrupted(FlightError):
