@@ -33,9 +33,12 @@ class Dialect:
     name: str            # "ardupilot" | "px4"
     autopilot: int       # HEARTBEAT.autopilot
     guided_mode: str     # the mode setpoints are obeyed in
-    hold_mode: str       # where "hold" goes (stuck, Ctrl-C, --then hold)
+    hold_mode: str       # where "hold" goes (stuck, Ctrl-C, --then hold): a mode that holds without RC sticks
     land_mode: str
     rtl_mode: str
+    #: Modes the autopilot's own link-loss failsafes switch to (PX4 offboard loss COM_OBL_RC_ACT,
+    #: ArduPilot GCS failsafe): a change into one right after an outage is a link event, not a pilot.
+    failsafe_modes: frozenset[str] = frozenset()
 
     @property
     def is_px4(self) -> bool:
@@ -69,8 +72,10 @@ class Dialect:
         return list(PX4_MODES if self.is_px4 else ARDUCOPTER_MODES)
 
 
-ARDUPILOT = Dialect("ardupilot", mav2.MAV_AUTOPILOT_ARDUPILOTMEGA, "GUIDED", "LOITER", "LAND", "RTL")
-PX4 = Dialect("px4", mav2.MAV_AUTOPILOT_PX4, "OFFBOARD", "AUTO.LOITER", "AUTO.LAND", "AUTO.RTL")
+ARDUPILOT = Dialect("ardupilot", mav2.MAV_AUTOPILOT_ARDUPILOTMEGA, "GUIDED", "BRAKE", "LAND", "RTL",
+                    frozenset({"RTL", "SMART_RTL", "LAND", "BRAKE"}))
+PX4 = Dialect("px4", mav2.MAV_AUTOPILOT_PX4, "OFFBOARD", "AUTO.LOITER", "AUTO.LAND", "AUTO.RTL",
+              frozenset({"AUTO.RTL", "AUTO.LOITER", "AUTO.LAND", "POSCTL", "ALTCTL", "STABILIZED"}))
 
 
 def dialect_for_autopilot(autopilot: int) -> Dialect:

@@ -1,18 +1,24 @@
-"""The companion's own failsafes: link loss, pilot takeover, and "stuck" (no feasible step / no progress).
+"""The companion's own failsafes: link loss, the autopilot's own failsafes, pilot takeover, and "stuck".
 
-- **Link loss**: no vehicle HEARTBEAT for ``link_loss_s`` → stop commanding at once (the
-  autopilot's own failsafe is in charge: PX4 leaves OFFBOARD after COM_OF_LOSS_T, ArduPilot holds
-  its last position target). When heartbeats return: ``resume`` — if the vehicle is still in the
-  guided mode, carry on; if PX4 dropped out of OFFBOARD *during the outage* (its offboard-loss
-  failsafe, into AUTO.LOITER / POSCTL / ALTCTL), stream the current position for > 1 s and
-  re-enter OFFBOARD; any other mode means someone else took over → stop. ``abort`` — command
-  hold and exit with :class:`LinkLost`. No return within ``link_return_s`` → :class:`LinkLost`.
-- **Pilot takeover**: the vehicle leaves GUIDED/OFFBOARD while the link is up → the telemetry
-  listener stops the setpoint stream in the same instant (:meth:`TakeoverWatch.on_heartbeat`),
-  and the guard raises :class:`ModeChangedByPilot`. The companion never switches back.
-- **Stuck**: :class:`StuckDetector` — ``infeasible_limit`` planning cycles in a row without a
-  feasible (and re-checked clear) step, or no ``progress_m`` of progress towards the goal for
-  ``stuck_s`` → hold, report, optionally retry ``stuck_retries`` times after ``retry_wait_s``.
+- **Link loss**: nothing from the vehicle for ``link_loss_s`` (vehicle seconds) → stop commanding at
+  once (the autopilot's own failsafe is in charge: PX4 leaves OFFBOARD after COM_OF_LOSS_T and, with
+  no RC, flies AUTO.RTL; ArduPilot holds its last position target). When the vehicle is heard again
+  the outage is measured from its last message before the gap to its first after it, and the mode is
+  the one of the first HEARTBEAT after it. ``resume``: still in the guided mode → hold here and carry
+  on; PX4 in one of its failsafe modes → stream the current position (PX4 returns to OFFBOARD by
+  itself when setpoints flow again, as real PX4 SITL did within 0.5–0.9 s) and, if it does not within
+  ``reengage_s``, switch it back; ArduPilot in one of its failsafe modes → :class:`LinkLost` (its own
+  failsafe has the vehicle now); any other mode → a pilot took over. ``abort``: hold, :class:`LinkLost`.
+- **The autopilot's failsafe after a short outage**: a HEARTBEAT showing one of the dialect's
+  failsafe modes within ``outage_window_s`` after a gap in the vehicle's traffic or in our setpoint
+  stream is a link event, whatever the gap's length (PX4's 1 s offboard-loss timer fires long before
+  ``link_loss_s``) — handled as above, never as a takeover.
+- **Pilot takeover**: the vehicle leaves GUIDED/OFFBOARD with no such gap → the telemetry listener
+  stops the setpoint stream in the same instant (:meth:`TakeoverWatch.on_message`), and the guard
+  raises :class:`ModeChangedByPilot`. The companion never switches back.
+- **Stuck**: :class:`StuckDetector` — no feasible (and re-checked clear) step for ``infeasible_s``
+  vehicle seconds, or no ``progress_m`` of progress towards the goal for ``stuck_s`` → hold, report,
+  optionally retry ``stuck_retries`` times after ``retry_wait_s``.
 """
 
 from __future__ import annotations
@@ -24,30 +30,33 @@ import time
 from dataclasses import dataclass
 from typing import Literal
 
-from companion.flight.errors import LinkLost, ModeChangedByPilot
+from companion.flight.errors import LinkLost, ModeChangedByPilot, NotReady
 
 log = logging.getLogger(__name__)
 
 LinkLossAction = Literal["resume", "abort"]
-#: PX4 modes its offboard-loss failsafe (COM_OBL_RC_ACT / COM_OBL_ACT) can switch to.
-PX4_OFFBOARD_LOSS_MODES = frozenset({"AUTO.LOITER", "POSCTL", "ALTCTL", "AUTO.LAND", "AUTO.RTL"})
 
 
 @dataclass(frozen=True, slots=True)
 class FailsafeConfig:
-    """Thresholds of the companion's failsafes (wall-clock seconds)."""
+    """Thresholds of the companion's failsafes (vehicle seconds: wall seconds times the mock's speedup)."""
 
     link_loss_s: float = 3.0
     link_return_s: float = 60.0
     on_link_loss: LinkLossAction = "resume"
     stuck_s: float = 30.0
     progress_m: float = 1.0
-    infeasible_limit: int = 20
+    infeasible_s: float = 10.0
     stuck_retries: int = 0
     retry_wait_s: float = 5.0
+    #: A failsafe mode seen within this long after an outage ended is the outage's doing.
+    outage_window_s: float = 5.0
+    #: PX4: how long to let the autopilot return to OFFBOARD by itself before switching it back.
+    reengage_s: float = 3.0
 
     def __post_init__(self) -> None:
-        for name in ("link_loss_s", "link_return_s", "stuck_s", "retry_wait_s"):
+        for name in ("link_loss_s", "link_return_s", "stuck_s", "retry_wait_s", "infeasible_s", "outage_window_s",
+                     "reengage_s"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be > 0 s, got {v!r}")
@@ -65,15 +74,19 @@ class StuckDetector:
 
     def reset(self) -> None:
         self.infeasible = 0
+        self.infeasible_since: float | None = None
         self.best_dist = math.inf
         self.best_t = self.clock()
 
     def feasible(self, dist_to_goal_m: float) -> None:
         self.infeasible = 0
+        self.infeasible_since = None
         self.observe(dist_to_goal_m)
 
     def infeasible_step(self) -> None:
         self.infeasible += 1
+        if self.infeasible_since is None:
+            self.infeasible_since = self.clock()
 
     def observe(self, dist_to_goal_m: float) -> None:
         if dist_to_goal_m < self.best_dist - self.cfg.progress_m:
@@ -81,25 +94,42 @@ class StuckDetector:
             self.best_t = self.clock()
 
     def stuck_reason(self) -> str | None:
-        if self.infeasible >= self.cfg.infeasible_limit:
-            return f"no feasible step in {self.infeasible} planning cycles in a row"
+        if self.infeasible_since is not None and self.clock() - self.infeasible_since >= self.cfg.infeasible_s:
+            return (f"no feasible step for {self.clock() - self.infeasible_since:.1f} s "
+                    f"({self.infeasible} planning cycles in a row)")
         if self.clock() - self.best_t > self.cfg.stuck_s:
             return f"no progress of {self.cfg.progress_m:g} m towards the goal for {self.cfg.stuck_s:g} s"
         return None
 
 
 class TakeoverWatch:
-    """Stops the stream the moment a HEARTBEAT shows the vehicle left the guided mode.
+    """Tells a pilot's mode change from the autopilot's own failsafe, the moment a HEARTBEAT shows it.
 
-    Installed as a link listener by the mission; ``armed`` once we have put the vehicle into
-    the guided mode ourselves, disarmed before we change mode ourselves (hold, land, RTL).
+    Installed as a link listener by the mission; ``armed`` once we have put the vehicle into the
+    guided mode ourselves, disarmed before we change mode ourselves (hold, land). A failsafe mode
+    right after an outage sets :attr:`failsafe_mode` (the guard recovers); anything else stops the
+    stream at once and sets :attr:`mode_seen` (the guard raises :class:`ModeChangedByPilot`).
     """
 
-    def __init__(self, vehicle) -> None:
+    def __init__(self, vehicle, cfg: FailsafeConfig | None = None) -> None:
         self.vehicle = vehicle
+        self.cfg = cfg or FailsafeConfig()
         self.armed = False
         self.link_lost = False
         self.mode_seen: str | None = None
+        self.failsafe_mode: str | None = None
+
+    def after_outage(self) -> float | None:
+        """Length (vehicle s) of a gap in the vehicle's traffic or our setpoint stream that ended
+        within ``outage_window_s``, or None."""
+        v = self.vehicle
+        now = time.monotonic()
+        best = None
+        for gap in (v.state.last_outage, v.last_stream_gap):
+            if gap is not None and (now - gap[1]) * v.time_scale <= self.cfg.outage_window_s:
+                length = (gap[1] - gap[0]) * v.time_scale
+                best = length if best is None else max(best, length)
+        return best
 
     def on_message(self, m) -> None:
         v = self.vehicle
@@ -108,19 +138,56 @@ class TakeoverWatch:
         if (m.get_srcSystem(), m.get_srcComponent()) != v.target:
             return
         mode = v.dialect.decode_mode(m.custom_mode)
-        if mode != v.dialect.guided_mode and self.mode_seen is None:
-            if self.link_lost:
-                return  # the guard decides when the link returns
-            v.commanding = False
-            self.mode_seen = mode
-            log.warning("vehicle left %s (now %s): stopped commanding", v.dialect.guided_mode, mode)
+        if mode == v.dialect.guided_mode or self.mode_seen is not None or self.failsafe_mode is not None:
+            return
+        if self.link_lost:
+            return  # the guard decides when the link returns
+        gap = self.after_outage()
+        if gap is not None and mode in v.dialect.failsafe_modes:
+            self.failsafe_mode = mode
+            if v.dialect.is_px4:
+                v.hold_here()  # PX4 comes back to OFFBOARD when setpoints flow; hold where it is now
+            else:
+                v.commanding = False
+            log.warning("%s after a %.1f s gap in the link: the autopilot's own failsafe, not a pilot", mode, gap)
+            return
+        v.commanding = False
+        self.mode_seen = mode
+        log.warning("vehicle left %s (now %s): stopped commanding", v.dialect.guided_mode, mode)
+
+
+async def reengage(vehicle, from_mode: str | None, cfg: FailsafeConfig, emit) -> None:
+    """After an outage on PX4: hold here in OFFBOARD — wait ``reengage_s`` for PX4 to come back by itself
+    (it does once setpoints flow), else switch it back. Raises :class:`ModeChangedByPilot` if the vehicle
+    goes to a mode its failsafes do not use, or disarms."""
+    v = vehicle
+    guided = v.dialect.guided_mode
+    v.hold_here()
+    try:
+        await v.wait_until(lambda: v.state.mode == guided or (v.state.mode not in v.dialect.failsafe_modes)
+                           or not v.state.armed, cfg.reengage_s / v.time_scale, "OFFBOARD after the outage")
+    except NotReady:
+        pass
+    mode = v.state.mode
+    if mode == guided:
+        emit("offboard_reengaged", from_mode=from_mode, by="autopilot")
+        return
+    if mode not in v.dialect.failsafe_modes or not v.state.armed:
+        v.commanding = False
+        raise ModeChangedByPilot(mode, guided)
+    v.hold_here()
+    async with asyncio.timeout(15):
+        await v.set_mode(guided)
+    log.warning("re-entered %s after PX4's offboard-loss failsafe (%s)", guided, mode)
+    emit("offboard_reengaged", from_mode=mode, by="companion")
 
 
 async def guard(vehicle, watch: TakeoverWatch, cfg: FailsafeConfig, on_event=None, poll_s: float = 0.02,
                 time_scale: float = 1.0) -> None:
     """The failsafe task: raises :class:`ModeChangedByPilot` or :class:`LinkLost`; runs until cancelled.
 
-    ``on_event(name, **fields)`` is told about ``link_lost``, ``link_back``, ``offboard_reengaged``.
+    ``on_event(name, **fields)`` is told about ``link_lost``, ``link_back``, ``autopilot_failsafe``,
+    ``offboard_reengaged``, ``resumed``.
     """
     emit = on_event or (lambda *_a, **_k: None)
     loss_s = cfg.link_loss_s / time_scale
@@ -130,24 +197,41 @@ async def guard(vehicle, watch: TakeoverWatch, cfg: FailsafeConfig, on_event=Non
         await asyncio.sleep(poll_s)
         if watch.mode_seen is not None:
             raise ModeChangedByPilot(watch.mode_seen, vehicle.dialect.guided_mode)
+        if watch.failsafe_mode is not None and lost_since is None:
+            mode, gap = watch.failsafe_mode, watch.after_outage() or 0.0
+            emit("autopilot_failsafe", mode=mode, gap_s=round(gap, 2))
+            try:
+                await _after_outage(vehicle, watch, cfg, mode, gap, emit)
+            finally:
+                watch.failsafe_mode = None
+            continue
         age = vehicle.link_age_s()
         if lost_since is None:
             if age > loss_s:
                 lost_since = time.monotonic()
                 watch.link_lost = True
                 vehicle.commanding = False
-                log.warning("vehicle heartbeat lost for %.1f s: stopped commanding", age)
-                emit("link_lost", heartbeat_age_s=age)
+                log.warning("vehicle silent for %.1f s: stopped commanding", age * time_scale)
+                emit("link_lost", silent_s=age * time_scale)
             continue
         if age > loss_s:
-            if time.monotonic() - lost_since > cfg.link_return_s:
-                raise LinkLost(f"vehicle heartbeat lost and not back within {cfg.link_return_s:g} s")
+            if (time.monotonic() - lost_since) * time_scale > cfg.link_return_s:
+                raise LinkLost(f"vehicle link lost and not back within {cfg.link_return_s:g} s")
             continue
-        # heartbeats are back
-        outage = (time.monotonic() - lost_since) * time_scale
-        mode = vehicle.state.mode
-        log.warning("vehicle heartbeat back after %.1f s (mode %s)", outage, mode)
-        emit("link_back", outage_s=outage, mode=mode, action=cfg.on_link_loss)
+        # The vehicle is heard again: the outage runs from its last message before the gap to its
+        # first after it; the mode is the one of the first HEARTBEAT after it.
+        try:
+            await vehicle.wait_until(lambda: vehicle.state.mode_after_outage is not None, 2.5 / time_scale,
+                                     "a HEARTBEAT after the outage")
+        except NotReady:
+            pass
+        gap = vehicle.state.last_outage
+        outage = (gap[1] - gap[0]) * time_scale if gap is not None else (time.monotonic() - lost_since) * time_scale
+        mode = vehicle.state.mode_after_outage or vehicle.state.mode
+        log.warning("vehicle heard again after a %.1f s outage (mode %s)", outage, mode)
+        emit("link_back", outage_s=round(outage, 2), mode=mode, action=cfg.on_link_loss)
+        lost_since = None
+        watch.link_lost = False
         if cfg.on_link_loss == "abort":
             watch.armed = False
             try:
@@ -155,34 +239,24 @@ async def guard(vehicle, watch: TakeoverWatch, cfg: FailsafeConfig, on_event=Non
                     await vehicle.hold()
             except Exception as exc:  # report the link loss, not the failed hold
                 log.warning("hold after link loss failed: %s", exc)
-            raise LinkLost(f"vehicle link lost for {outage:.1f} s; --on-link-loss abort: the vehicle was told to hold")
-        if not vehicle.dialect.is_px4:
-            # ArduPilot holds its last position target through an outage: still GUIDED → carry on.
-            watch.link_lost = False
-            if mode != vehicle.dialect.guided_mode:
-                raise ModeChangedByPilot(mode, vehicle.dialect.guided_mode)
-            lost_since = None
-            vehicle.set_setpoint(vehicle.position_ne())
-            vehicle.commanding = True
-            emit("resumed", mode=mode)
-            continue
-        # PX4: stream the current position at once (keeps OFFBOARD if it survived), then let its
-        # offboard-loss timer settle: a drop to a failsafe mode now is the outage's, not a pilot's.
-        vehicle.set_setpoint(vehicle.position_ne())
-        vehicle.commanding = True
-        await asyncio.sleep(1.5 / time_scale)
-        mode = vehicle.state.mode
-        if mode != vehicle.dialect.guided_mode:
-            if mode not in PX4_OFFBOARD_LOSS_MODES or not vehicle.state.armed:
-                vehicle.commanding = False
-                watch.link_lost = False
-                raise ModeChangedByPilot(mode, vehicle.dialect.guided_mode)
-            vehicle.set_setpoint(vehicle.position_ne())
-            async with asyncio.timeout(15):
-                await vehicle.set_mode(vehicle.dialect.guided_mode)
-            log.warning("re-entered OFFBOARD after PX4's offboard-loss failsafe (%s)", mode)
-            emit("offboard_reengaged", from_mode=mode)
-        else:
-            emit("resumed", mode=mode)
-        watch.link_lost = False
-        lost_since = None
+            raise LinkLost(f"vehicle link lost for {outage:.1f} s; --on-link-loss abort: the vehicle was told to hold "
+                           f"({vehicle.dialect.hold_mode})")
+        await _after_outage(vehicle, watch, cfg, mode, outage, emit)
+
+
+async def _after_outage(vehicle, watch: TakeoverWatch, cfg: FailsafeConfig, mode: str | None, outage_s: float,
+                        emit) -> None:
+    """Resume after an outage of ``outage_s`` that left the vehicle in ``mode`` (see the module doc)."""
+    d = vehicle.dialect
+    if mode == d.guided_mode:
+        vehicle.hold_here()
+        emit("resumed", mode=mode)
+        return
+    if mode not in d.failsafe_modes:
+        vehicle.commanding = False
+        raise ModeChangedByPilot(mode, d.guided_mode)
+    if not d.is_px4:
+        vehicle.commanding = False
+        raise LinkLost(f"ArduPilot's own failsafe switched to {mode} during a {outage_s:.1f} s link outage; "
+                       "the companion stopped commanding and leaves the vehicle to it")
+    await reengage(vehicle, mode, cfg, emit)

@@ -28,7 +28,10 @@ from typing import Callable, Literal, Sequence
 
 import numpy as np
 
-from companion.flight.errors import EXIT_OK, EXIT_FAILED, FlightError, PlanningStuck
+from companion.errors import ScenarioError
+from companion.flight.breach import BreachWatch
+from companion.flight.errors import (EXIT_BAD_INPUT, EXIT_BREACH, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, FlightError,
+                                     PlanningStuck, PositionUntrusted)
 from companion.flight.failsafes import FailsafeConfig, StuckDetector, TakeoverWatch, guard
 from companion.flight.flightlog import FlightLog, zones_json
 from companion.flight.planner_worker import PlannerWorker
@@ -45,7 +48,12 @@ Then = Literal["land", "rtl", "hold"]
 
 @dataclass(frozen=True, slots=True)
 class MissionConfig:
-    """How to fly. Times are wall-clock seconds; ``alt_m`` is above home."""
+    """How to fly. Times are vehicle seconds (see ``time_scale``); ``alt_m`` is above home.
+
+    ``then``: ``land``; ``rtl`` — fly the planner's route back to home around the zones under the
+    companion's control, then land (the autopilot's own RTL flies a straight line through them);
+    ``hold`` — hold without RC sticks (ArduCopter BRAKE, PX4 AUTO.LOITER).
+    """
 
     alt_m: float = 10.0
     rate_hz: float = 10.0
@@ -124,13 +132,26 @@ class MissionResult:
     time_scale: float = 1.0
     max_stream_gap_s: float = 0.0
     planner_mode: str = ""
+    #: Zone breaches: what the vehicle reported (FENCE_STATUS, STATUSTEXT) and the measured track showed.
+    breaches: int = 0
+    breach_detail: dict = field(default_factory=dict)
+    #: Whether the flight went home under the companion's control (``then="rtl"``).
+    returned_home: bool = False
+
+    @property
+    def verdict(self) -> str:
+        """OK only when every leg was reached with no breach; never OK after a breach."""
+        if self.breaches:
+            return "BREACH"
+        return "OK" if self.exit_code == EXIT_OK else "FAILED"
 
     def plan_ms(self, q: float) -> float:
         return float(np.percentile(self.plan_times_s, q) * 1e3) if self.plan_times_s else float("nan")
 
     def summary(self) -> dict:
         return {
-            "reached": self.reached, "legs": f"{self.legs_reached}/{self.legs}", "reason": self.reason,
+            "verdict": self.verdict, "reached": self.reached, "breaches": self.breaches,
+            "legs": f"{self.legs_reached}/{self.legs}", "reason": self.reason,
             "path_length_m": round(self.path_length_m, 1), "flight_time_s": round(self.flight_time_s, 1),
             "setpoints_sent": self.setpoints_sent, "setpoint_rate_hz": round(self.setpoint_rate_hz, 1),
             **({"time_scale": self.time_scale, "flight_time_vehicle_s": round(self.flight_time_s * self.time_scale, 1),
@@ -159,13 +180,14 @@ class MissionRunner:
         self.leg_alts_m = leg_altitudes(len(self.legs), leg_alts_m, cfg.alt_m)
         self.flog = flightlog or FlightLog(None)
         self.obstacles = ObstacleSet.from_fences(fences, margin_m=cfg.margin_m)
+        self.breach = BreachWatch(ObstacleSet.from_fences(fences, margin_m=0.0), vehicle.target)
         self.bounds = fences.bounds
         self.planner = PlannerWorker(self.obstacles, cfg.planner, self.bounds, cfg.seed, use_process=cfg.planner_process)
         self.result = MissionResult(legs=len(self.legs), dialect=vehicle.dialect.name, origin_source=vehicle.origin_source,
                                     time_scale=cfg.time_scale)
         self.stuck = StuckDetector(cfg.failsafe, clock=lambda: time.monotonic() * cfg.time_scale)
         vehicle.time_scale = cfg.time_scale
-        self.watch = TakeoverWatch(vehicle)
+        self.watch = TakeoverWatch(vehicle, cfg.failsafe)
         self._track: list[tuple[float, float]] = []
         self._leg = 0
         self._last_plan_s = float("nan")
@@ -181,8 +203,9 @@ class MissionRunner:
             prev = leg
 
     def step_is_clear(self, a: np.ndarray, b: np.ndarray) -> bool:
-        """The last line of defence before a target is streamed."""
-        return bool(self.obstacles.segments_clear(a[None], b[None])[0]) and int(self.obstacles.point_violations(b[None])[0]) == 0
+        """The last line of defence before a target is streamed: the planner's own rule
+        (:meth:`ObstacleSet.steps_valid` — a clear segment, or a valid escape from the margin)."""
+        return bool(self.obstacles.steps_valid(np.asarray(a, dtype=float), np.asarray(b, dtype=float)[None])[0])
 
     def _event(self, name: str, **fields) -> None:
         rec = {"event": name, **fields}
@@ -193,14 +216,25 @@ class MissionRunner:
     async def run(self) -> MissionResult:
         v = self.vehicle
         start = v.position_ne()
-        self.check(start)
         self.flog.write(
             "start", dialect=v.dialect.name, origin=[v.frame.lat_deg, v.frame.lon_deg, v.frame.alt_m],
             origin_source=v.origin_source, setpoint_frame=v.setpoint_frame, zones=zones_json(self.fences),
             margin_m=self.cfg.margin_m, legs_ne=self.legs, start_ne=start, alt_m=self.cfg.alt_m,
             leg_alts_m=list(self.leg_alts_m), rate_hz=self.cfg.rate_hz, planner=str(self.cfg.planner),
         )
-        remove = v.link.add_listener(self.watch.on_message)
+        try:
+            self.check(start)
+        except ScenarioError as err:
+            # The vehicle is not where the fence file expects (wrong file, or wrong home): nothing flies.
+            self.result.reason = (f"{err}: the vehicle is at ({start[0]:.1f}, {start[1]:.1f}) m from its origin — "
+                                  "wrong fence file, or wrong home?")
+            self.result.exit_code = EXIT_BAD_INPUT
+            self.result.error = err  # type: ignore[assignment]
+            self._event("error", type="ScenarioError", message=self.result.reason)
+            self._finish()
+            return self.result
+        self._warn_autopilot_rtl(start)
+        removers = [v.link.add_listener(self.watch.on_message), v.link.add_listener(self.breach.on_message)]
         try:
             # Spawning takes ~0.5 s of the other core: start it now, it comes up during takeoff.
             self.planner.start()
@@ -230,9 +264,31 @@ class MissionRunner:
             raise
         finally:
             self.planner.close()
-            remove()
+            for remove in removers:
+                remove()
             self._finish()
         return self.result
+
+    def _warn_autopilot_rtl(self, start: np.ndarray) -> None:
+        """The autopilot's own RTL (used only when the companion can no longer command: a lost link)
+        flies a straight line home: say at start-up from which leg ends it would cross a zone."""
+        home = self._home_ne(start)
+        ends = np.vstack([start[None], self.legs])
+        clear = self.obstacles.segments_clear(ends, np.repeat(home[None], len(ends), axis=0))
+        bad = [i for i, ok in enumerate(clear) if not ok]
+        if bad:
+            where = ", ".join("the start" if i == 0 else f"waypoint {i}" for i in bad)
+            msg = (f"the autopilot's own RTL flies straight home and would cross a zone from {where}: it is used only "
+                   "if the companion loses the link (PX4: consider COM_OBL_RC_ACT = 5, Hold)")
+            log.warning("%s", msg)
+            self._event("autopilot_rtl_unsafe", from_points=bad, message=msg)
+
+    def _home_ne(self, fallback: np.ndarray) -> np.ndarray:
+        """Home in the planning frame (HOME_POSITION), or ``fallback`` when unknown."""
+        v = self.vehicle
+        if v.state.home is None or v.frame is None:
+            return np.asarray(fallback, dtype=float)
+        return v.frame.to_local(np.array([v.state.home[0]]), np.array([v.state.home[1]]))[0]
 
     def _fail(self, err: FlightError) -> None:
         v = self.vehicle
@@ -245,6 +301,7 @@ class MissionRunner:
 
     async def _hold_on_interrupt(self) -> None:
         v = self.vehicle
+        self.watch.armed = False  # our own hold is not a takeover
         v.commanding = False
         self.result.reason = "interrupted (Ctrl-C): the vehicle was told to hold"
         self.result.exit_code = 130
@@ -267,11 +324,22 @@ class MissionRunner:
         r.max_stream_gap_s = v.max_stream_gap_s
         r.link_counters = v.link.counters.as_dict()
         r.planner_mode = self.planner.mode
+        r.breaches = self.breach.count
+        r.breach_detail = self.breach.summary()
+        if r.breaches:
+            # Judged by the vehicle's truth: never success after a breach (Ctrl-C keeps its 130).
+            r.reason = (f"{r.reason}; " if r.reason else "") + (
+                f"ZONE BREACH: {r.breaches} breach(es) (vehicle FENCE_STATUS {self.breach.fence_status_count}, "
+                f"STATUSTEXT {self.breach.statustext_count}, measured track {self.breach.track_count})")
+            if r.exit_code != EXIT_INTERRUPTED:
+                r.exit_code = EXIT_BREACH
+            self._event("breach", **self.breach.summary(), texts=self.breach.texts[:5])
         self.flog.write("end", **r.summary(), exit_code=r.exit_code, link=r.link_counters)
 
     async def _fly(self) -> None:
         v, cfg = self.vehicle, self.cfg
         self._t_start = time.monotonic()
+        self._start_ne = v.position_ne()
         alt0 = self.leg_alts_m[0] if len(self.legs) else cfg.alt_m
         self._event("takeoff", alt_m=alt0)
         await v.takeoff(alt0, cfg.takeoff_timeout_s)
@@ -289,14 +357,32 @@ class MissionRunner:
         self.result.reached = True
         self.result.reason = "goal reached" if len(self.legs) == 1 else f"all {len(self.legs)} waypoints reached"
         self.result.exit_code = EXIT_OK
-        self.watch.armed = False
         self._event("then", action=cfg.then)
-        if cfg.then == "land":
+        if cfg.then == "rtl":
+            await self._return_home()
+        self.watch.armed = False
+        if cfg.then in ("land", "rtl"):
             await v.land(cfg.land_timeout_s)
-        elif cfg.then == "rtl":
-            await v.rtl()
         else:
             await v.hold()
+
+    async def _return_home(self) -> None:
+        """Fly the planner's route back to home around the zones (not the autopilot's straight RTL)."""
+        home = self._home_ne(self._start_ne)
+        try:
+            check_scenario(self.obstacles, self.legs[-1] if len(self.legs) else self._start_ne, home, self.bounds)
+        except ScenarioError:
+            home = self._start_ne  # home itself is inside a margin: go back to where we took off
+        self._leg = len(self.legs)
+        self._event("return_home", goal_ne=home)
+        try:
+            await self._fly_leg(home, self.leg_alts_m[-1] if len(self.legs) else self.cfg.alt_m)
+        except FlightError as err:
+            err.args = (f"goal reached; the return home failed: {err}",)
+            raise
+        self.result.returned_home = True
+        self._event("home_reached", goal_ne=home)
+        self.result.reason += "; returned home around the zones"
 
     async def _until_commanding(self) -> None:
         while not self.vehicle.commanding:
@@ -314,6 +400,12 @@ class MissionRunner:
             await self._until_commanding()
             if v.position_age_s() > max(1.0 / cfg.time_scale, 0.2):
                 await asyncio.sleep(period)
+                continue
+            why = v.trust.reason(v.vehicle_time_s())
+            if why is not None:
+                await self._wait_trusted(why)
+                previous = None
+                self.stuck.reset()
                 continue
             cur = v.position_ne()
             d = float(np.hypot(*(goal - cur)))
@@ -357,11 +449,45 @@ class MissionRunner:
             elif not ok:
                 await asyncio.sleep(period)
 
+    async def _wait_trusted(self, why: str) -> None:
+        """Hold (in the guided mode, at the vehicle's own estimate — so it does not move) until the
+        position is trustworthy again; :class:`PositionUntrusted` after ``recover_s``."""
+        v, cfg = self.vehicle, self.cfg
+        self._event("position_untrusted", reason=why)
+        log.warning("position not trusted (%s): holding", why)
+        v.hold_here()
+        jumps = v.trust.jumps
+        t0 = v.vehicle_time_s()
+        while True:
+            await asyncio.sleep(0.5 / (cfg.rate_hz * cfg.time_scale))
+            if v.trust.jumps != jumps:  # the estimate moved again: hold where it says we are now
+                jumps = v.trust.jumps
+                if v.commanding:
+                    v.hold_here()
+            if v.trust.reason(v.vehicle_time_s()) is None:
+                self._event("position_trusted", after_s=round(v.vehicle_time_s() - t0, 2))
+                if v.commanding:
+                    v.hold_here()
+                return
+            if v.vehicle_time_s() - t0 > v.trust.cfg.recover_s:
+                self.watch.armed = False
+                try:
+                    async with asyncio.timeout(15):
+                        await v.hold()
+                except Exception as exc:  # the give-up is reported, not the failed hold
+                    log.warning("hold failed: %s", exc)
+                raise PositionUntrusted(f"{why}, for more than {v.trust.cfg.recover_s:g} s: the companion gave up "
+                                        f"and told the vehicle to hold ({v.dialect.hold_mode})")
+
     async def _wait_arrival(self, target: np.ndarray) -> None:
         v, cfg = self.vehicle, self.cfg
         t0 = time.monotonic()
         while v.commanding:
             await asyncio.sleep(0.5 / (cfg.rate_hz * cfg.time_scale))
+            if v.setpoint_ne is None or not np.array_equal(v.setpoint_ne, target):
+                return  # a failsafe replaced the target (hold here after an outage)
+            if v.trust.reason(v.vehicle_time_s()) is not None:
+                return  # the planning loop holds
             if float(np.hypot(*(target - v.position_ne()))) <= cfg.acceptance_m:
                 return
             if time.monotonic() - t0 > cfg.stale_s / cfg.time_scale:
@@ -373,8 +499,12 @@ class MissionRunner:
         self.watch.armed = False
         self._event("stuck", reason=reason, retries_left=retries_left)
         log.warning("stuck: %s — holding", reason)
-        async with asyncio.timeout(15):
-            await v.hold()
+        try:
+            async with asyncio.timeout(15):
+                await v.hold()
+        except FlightError as exc:
+            log.warning("hold refused: %s — holding in %s at the current position", exc, v.dialect.guided_mode)
+            v.hold_here()
         if retries_left <= 0:
             raise PlanningStuck(f"{reason}; the vehicle is holding ({v.dialect.hold_mode})")
         await asyncio.sleep(self.cfg.failsafe.retry_wait_s / self.cfg.time_scale)
@@ -398,9 +528,12 @@ class MissionRunner:
                 p = v.position_ne()
             except FlightError:
                 continue
+            trusted = v.trust.reason(v.vehicle_time_s()) is None
+            if trusted and v.state.armed and self.breach.on_position(p):
+                self._event("track_breach", pos_ne=p)
             if not self._track or math.hypot(p[0] - self._track[-1][0], p[1] - self._track[-1][1]) > 0.05:
                 self._track.append((float(p[0]), float(p[1])))
-                self.flog.write("pos", pos_ne=p, alt_m=v.altitude_m(), mode=v.state.mode)
+                self.flog.write("pos", pos_ne=p, alt_m=v.altitude_m(), mode=v.state.mode, trusted=trusted)
 
     def status_text(self) -> str:
         v = self.vehicle

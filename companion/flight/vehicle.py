@@ -38,6 +38,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mav2
 from companion.flight import transfer
 from companion.flight.dialects import ARDUPILOT, Dialect, dialect_for_autopilot
 from companion.flight.errors import CommandRejected, CommandTimeout, ModeChangedByPilot, NotReady, SigningRefused
+from companion.flight.trust import PositionTrust, TrustConfig
 from companion.geo.frames import LocalFrame
 from companion.mavlink.errors import LinkTimeout
 from companion.mavlink.link import Link
@@ -47,6 +48,9 @@ log = logging.getLogger(__name__)
 SetpointFrame = Literal["auto", "local", "global"]
 POSITION_ONLY_MASK = 0x0DF8  # ignore velocity, acceleration, yaw, yaw rate (POSITION_TARGET_TYPEMASK)
 LANDED_ON_GROUND = mav2.MAV_LANDED_STATE_ON_GROUND
+#: A silence from the vehicle at least this long (vehicle seconds) is an outage: telemetry streams at
+#: >= 10 Hz, so even 30 % loss leaves gaps well below it.
+OUTAGE_GAP_S = 0.7
 
 
 def command_name(cmd: int) -> str:
@@ -70,6 +74,11 @@ class VehicleState:
     heartbeat_monotonic: float | None = None
     heartbeats: int = 0
     rx_monotonic: float | None = None                        # any message from the autopilot
+    #: The latest outage: (last message before it, first message after it), monotonic seconds.
+    last_outage: tuple[float, float] | None = None
+    #: The mode of the first HEARTBEAT after :attr:`last_outage` (None until it arrives).
+    mode_after_outage: str | None = None
+    velocity_ned: tuple[float, float, float] = (0.0, 0.0, 0.0)  # m/s, from the position source
     local_ned: tuple[float, float, float] | None = None      # (north_m, east_m, down_m) from the EKF origin
     local_monotonic: float | None = None
     global_position: tuple[float, float, float, float] | None = None  # (lat_deg, lon_deg, alt_amsl_m, rel_alt_m)
@@ -95,7 +104,7 @@ class Vehicle:
     """The autopilot on the other end of ``link``. Call :meth:`wait_ready` first."""
 
     def __init__(self, link: Link, setpoint_frame: SetpointFrame = "auto", command_timeout_s: float = 1.0,
-                 command_retries: int = 5) -> None:
+                 command_retries: int = 5, trust: TrustConfig | None = None) -> None:
         self.link = link
         self.state = VehicleState()
         self.dialect: Dialect = ARDUPILOT
@@ -114,34 +123,61 @@ class Vehicle:
         self.setpoints_sent = 0
         self.max_stream_gap_s = 0.0  # longest pause between two setpoints while streaming (wall s)
         self._gap_ref: float | None = None
+        #: The latest pause of our own setpoint stream long enough for PX4's offboard-loss timer
+        #: (start, end) monotonic s — a host stall, not a pause we chose.
+        self.last_stream_gap: tuple[float, float] | None = None
         self._stream_started: float | None = None
         self._stream_first_send: float | None = None
         self.time_scale = 1.0  # vehicle seconds per wall second (the mock's speedup)
+        #: Whether the position estimate may be planned from (GPS/EKF health, jumps).
+        self.trust = PositionTrust(trust)
+        self._await_hb_after_outage = False
         self._remove = link.add_listener(self._on_message)
 
     # ------------------------------------------------------------------ telemetry
+    def vehicle_time_s(self, monotonic_s: float | None = None) -> float:
+        """Vehicle seconds (wall seconds times the mock's speedup) of a monotonic time (default now)."""
+        return (time.monotonic() if monotonic_s is None else monotonic_s) * self.time_scale
+
     def _on_message(self, m) -> None:
-        if self.target is None or m.get_srcSystem() != self.target[0]:
+        # Positions, modes and reports only from the locked autopilot component (sysid AND compid):
+        # another component or system on the link can neither move our idea of the vehicle nor its mode.
+        if self.target is None or (m.get_srcSystem(), m.get_srcComponent()) != self.target:
             return
         t = m.get_type()
         s = self.state
         now = time.monotonic()
+        if s.rx_monotonic is not None and (now - s.rx_monotonic) * self.time_scale >= OUTAGE_GAP_S:
+            s.last_outage = (s.rx_monotonic, now)
+            s.mode_after_outage = None
+            self._await_hb_after_outage = True
         s.rx_monotonic = now
+        now_v = now * self.time_scale
+        self.trust.on_message(m, now_v)
         if t == "HEARTBEAT":
-            if m.get_srcComponent() != self.target[1]:
-                return
             s.heartbeat_monotonic = now
             s.heartbeats += 1
             s.custom_mode = m.custom_mode
             s.mode = self.dialect.decode_mode(m.custom_mode) if m.base_mode & mav2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED else None
             s.armed = bool(m.base_mode & mav2.MAV_MODE_FLAG_SAFETY_ARMED)
             s.system_status = m.system_status
+            if self._await_hb_after_outage:
+                s.mode_after_outage = s.mode
+                self._await_hb_after_outage = False
         elif t == "LOCAL_POSITION_NED":
             s.local_ned = (m.x, m.y, m.z)
             s.local_monotonic = now
+            if self.origin_source == "GPS_GLOBAL_ORIGIN":
+                s.velocity_ned = (m.vx, m.vy, m.vz)
+                self.trust.on_position(m.x, m.y, m.vx, m.vy, now_v)
         elif t == "GLOBAL_POSITION_INT":
             s.global_position = (m.lat / 1e7, m.lon / 1e7, m.alt / 1000.0, m.relative_alt / 1000.0)
             s.global_monotonic = now
+            if self.frame is not None and self.origin_source != "GPS_GLOBAL_ORIGIN":
+                vn, ve = m.vx / 100.0, m.vy / 100.0
+                s.velocity_ned = (vn, ve, m.vz / 100.0)
+                ne = self.frame.to_local(np.array([m.lat / 1e7]), np.array([m.lon / 1e7]))[0]
+                self.trust.on_position(float(ne[0]), float(ne[1]), vn, ve, now_v)
         elif t == "HOME_POSITION":
             s.home = (m.latitude / 1e7, m.longitude / 1e7, m.altitude / 1000.0)
         elif t == "GPS_GLOBAL_ORIGIN":
@@ -367,6 +403,8 @@ class Vehicle:
             self._stream_first_send = now
         if self._gap_ref is not None:
             self.max_stream_gap_s = max(self.max_stream_gap_s, now - self._gap_ref)
+            if (now - self._gap_ref) * self.time_scale >= OUTAGE_GAP_S:
+                self.last_stream_gap = (self._gap_ref, now)
         self._gap_ref = now
         self._stream_last_send = now
 
@@ -420,19 +458,48 @@ class Vehicle:
             await self.command(mav2.MAV_CMD_NAV_TAKEOFF, p7=float(alt_m))
             self.set_setpoint(here, alt_m)
         guided = self.dialect.guided_mode
-        await self.wait_until(lambda: self.altitude_m() >= 0.9 * alt_m or not self.state.armed or self.state.mode != guided,
-                              timeout_s, f"climb to {alt_m:g} m")
-        if self.state.armed and self.state.mode != guided:  # the pilot or a failsafe took it mid-climb
-            self.commanding = False
-            raise ModeChangedByPilot(self.state.mode, guided)
-        if not self.state.armed:
-            raise NotReady(f"the vehicle disarmed during takeoff ({self.latest_statustext() or 'no reason given'})")
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + timeout_s
+        while True:
+            await self.wait_until(lambda: self.altitude_m() >= 0.9 * alt_m or not self.state.armed
+                                  or self.state.mode != guided, max(deadline - loop.time(), 0.0), f"climb to {alt_m:g} m")
+            if not self.state.armed:
+                raise NotReady(f"the vehicle disarmed during takeoff ({self.latest_statustext() or 'no reason given'})")
+            if self.state.mode == guided:
+                break
+            # Out of the guided mode mid-climb: after an outage, into a failsafe mode, it is the
+            # autopilot's own link-loss action — PX4 comes back to OFFBOARD when setpoints flow again.
+            if not (self.dialect.is_px4 and self.state.mode in self.dialect.failsafe_modes and self._outage_recent()):
+                self.commanding = False
+                raise ModeChangedByPilot(self.state.mode, guided)
+            log.warning("%s during takeoff after a link outage: PX4's offboard-loss failsafe; re-engaging", self.state.mode)
+            self.set_setpoint(self.position_ne(), alt_m)
+            self.commanding = True
+            try:
+                await self.wait_until(lambda: self.state.mode == guided, 3.0 / self.time_scale, "OFFBOARD after the outage")
+            except NotReady:
+                await self.set_mode(guided)
         self.commanding = True
 
+    def _outage_recent(self, window_s: float = 5.0) -> bool:
+        """A gap in the vehicle's traffic or our setpoint stream ended within ``window_s`` vehicle seconds."""
+        now = time.monotonic()
+        return any(g is not None and (now - g[1]) * self.time_scale <= window_s
+                   for g in (self.state.last_outage, self.last_stream_gap))
+
     async def hold(self) -> None:
-        """Stop commanding and hold position in the dialect's hold mode (LOITER / AUTO.LOITER)."""
+        """Stop commanding and hold position in the dialect's hold mode: ArduCopter BRAKE, PX4
+        AUTO.LOITER — both hold without RC sticks (ArduCopter LOITER follows the throttle stick and,
+        with no RC, descends to the ground)."""
         self.commanding = False
         await self.set_mode(self.dialect.hold_mode)
+
+    def hold_here(self) -> None:
+        """Hold in the guided mode: stream the current measured position as the target (the vehicle
+        holds where its own estimate says it is, without sticks, and the companion can go on
+        from here without a mode change)."""
+        self.set_setpoint(self.position_ne())
+        self.commanding = True
 
     async def land(self, timeout_s: float = 120.0) -> None:
         self.commanding = False

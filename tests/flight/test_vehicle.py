@@ -107,7 +107,7 @@ async def test_mission_download_with_a_lost_request_and_upload():
 
 def test_stuck_detector():
     t = [0.0]
-    d = StuckDetector(FailsafeConfig(stuck_s=10, progress_m=1, infeasible_limit=3), clock=lambda: t[0])
+    d = StuckDetector(FailsafeConfig(stuck_s=10, progress_m=1, infeasible_s=3), clock=lambda: t[0])
     d.feasible(100)
     t[0] = 5
     d.feasible(98)
@@ -117,6 +117,13 @@ def test_stuck_detector():
     t[0] = 16
     assert "no progress" in d.stuck_reason()
     d.reset()
-    for _ in range(3):
+    # infeasible cycles count in (vehicle) seconds, not cycles: many quick cycles are not stuck yet
+    for _ in range(50):
         d.infeasible_step()
-    assert "no feasible step" in d.stuck_reason()
+    assert d.stuck_reason() is None
+    t[0] = 18.9
+    assert d.stuck_reason() is None
+    t[0] = 19.0
+    assert "no feasible step for 3.0 s" in d.stuck_reason()
+    d.feasible(90)
+    assert d.stuck_reason() is None

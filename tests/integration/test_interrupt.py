@@ -1,6 +1,6 @@
 """Ctrl-C during a flight: `python -m companion.cli fly` as a subprocess against the mock vehicle
 (in this process, on a free UDP port); SIGINT to its whole process group, as a terminal sends it.
-Exit code 130, the vehicle is left holding (LOITER / AUTO.LOITER) and not moving away, and nothing
+Exit code 130, the vehicle is left holding without RC sticks (BRAKE / AUTO.LOITER) and not moving away, and nothing
 of the companion (its planner worker included) is left running."""
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from sim import MockVehicle, VehicleConfig
 pytestmark = [pytest.mark.timeout(120), pytest.mark.slow]
 
 REPO = Path(__file__).resolve().parents[2]
-HOLD = {"ardupilot": "LOITER", "px4": "AUTO.LOITER"}
+HOLD = {"ardupilot": "BRAKE", "px4": "AUTO.LOITER"}
 
 
 def _group_members(pgid: int) -> list[int]:

@@ -1,0 +1,121 @@
+"""Whether the vehicle's position estimate may be planned from (issue 9: never plan from a glitch).
+
+:class:`PositionTrust` is fed the autopilot's messages and the measured positions, and answers
+:meth:`~PositionTrust.reason` — ``None`` when the estimate is healthy, else why it is not. The
+signals are those real autopilots send when GPS or the EKF goes wrong:
+
+- GPS_RAW_INT ``fix_type`` below a 3D fix;
+- SYS_STATUS: the GPS sensor present and enabled but not healthy;
+- EKF_STATUS_REPORT (ArduPilot): no absolute horizontal position, constant-position mode, or the
+  GPS-glitching flag;
+- ESTIMATOR_STATUS (PX4, where sent): no absolute horizontal position or the GPS-glitch flag;
+- STATUSTEXT "GPS Glitch …" (ArduCopter; cleared by "Glitch cleared") — held for at most
+  ``text_hold_s`` since a lost "cleared" text must not ground the flight forever;
+- a jump: a new position farther from where the last one and its reported velocity predict
+  than the vehicle's acceleration can explain (``jump_slack_m`` + ½·a·dt²). A jump keeps the
+  estimate untrusted for ``settle_s``, and restarts the prediction from the new position.
+
+Times are vehicle seconds (the caller's clock, so a sped-up mock vehicle is judged the same);
+positions are local ``(north_m, east_m)``. Pure: no I/O, no asyncio.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+GPS_SENSOR = mav2.MAV_SYS_STATUS_SENSOR_GPS
+_EKF_BAD = mav2.EKF_CONST_POS_MODE | mav2.EKF_GPS_GLITCHING | mav2.EKF_UNINITIALIZED
+_EST_BAD = mav2.ESTIMATOR_GPS_GLITCH | mav2.ESTIMATOR_CONST_POS_MODE
+
+
+@dataclass(frozen=True, slots=True)
+class TrustConfig:
+    """Thresholds (vehicle seconds, metres). ``recover_s``: how long the companion holds waiting for a
+    healthy estimate before it gives up (exit 9)."""
+
+    accel_mps2: float = 12.0
+    jump_slack_m: float = 3.0
+    settle_s: float = 3.0
+    text_hold_s: float = 15.0
+    recover_s: float = 30.0
+    #: Samples further apart than this are not compared (a link outage is not a jump).
+    max_gap_s: float = 2.0
+
+    def __post_init__(self) -> None:
+        for name in ("accel_mps2", "jump_slack_m", "settle_s", "text_hold_s", "recover_s", "max_gap_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be > 0, got {v!r}")
+
+
+class PositionTrust:
+    """The position-health judge. One writer: the vehicle's telemetry listener."""
+
+    def __init__(self, cfg: TrustConfig | None = None) -> None:
+        self.cfg = cfg or TrustConfig()
+        self.fix_type: int | None = None
+        self.gps_unhealthy = False
+        self.ekf_bad = False
+        self.estimator_bad = False
+        self.text_glitch_at: float | None = None
+        self.jump_until = -math.inf
+        self.jumps = 0
+        self.last_jump_m = 0.0
+        self._last: tuple[float, float, float, float, float] | None = None  # t, n, e, vn, ve
+
+    # ------------------------------------------------------------------ inputs
+    def on_message(self, m, now_s: float) -> None:
+        """Update from one autopilot message (any type; unrelated ones are ignored)."""
+        t = m.get_type()
+        if t == "GPS_RAW_INT":
+            self.fix_type = int(m.fix_type)
+        elif t == "SYS_STATUS":
+            present = m.onboard_control_sensors_present & GPS_SENSOR
+            enabled = m.onboard_control_sensors_enabled & GPS_SENSOR
+            self.gps_unhealthy = bool(present and enabled and not (m.onboard_control_sensors_health & GPS_SENSOR))
+        elif t == "EKF_STATUS_REPORT":
+            flags = int(m.flags)
+            self.ekf_bad = bool(flags & _EKF_BAD) or not flags & mav2.EKF_POS_HORIZ_ABS
+        elif t == "ESTIMATOR_STATUS":
+            flags = int(m.flags)
+            self.estimator_bad = bool(flags & _EST_BAD) or not flags & mav2.ESTIMATOR_POS_HORIZ_ABS
+        elif t == "STATUSTEXT":
+            text = (m.text if isinstance(m.text, str) else bytes(m.text).decode("utf-8", "replace")).lower()
+            if "glitch" in text:
+                self.text_glitch_at = None if "clear" in text else now_s
+
+    def on_position(self, north_m: float, east_m: float, vn_mps: float, ve_mps: float, now_s: float) -> None:
+        """A new measured position and velocity; detects jumps the vehicle cannot have flown."""
+        last = self._last
+        self._last = (now_s, north_m, east_m, vn_mps, ve_mps)
+        if last is None:
+            return
+        t0, n0, e0, vn0, ve0 = last
+        dt = now_s - t0
+        if not (0.0 < dt <= self.cfg.max_gap_s):
+            return
+        err = math.hypot(north_m - (n0 + vn0 * dt), east_m - (e0 + ve0 * dt))
+        if err > self.cfg.jump_slack_m + 0.5 * self.cfg.accel_mps2 * dt * dt:
+            self.jumps += 1
+            self.last_jump_m = math.hypot(north_m - n0, east_m - e0)
+            self.jump_until = now_s + self.cfg.settle_s
+
+    # ------------------------------------------------------------------ verdict
+    def reason(self, now_s: float) -> str | None:
+        """Why the estimate must not be planned from now, or None when it is healthy."""
+        if self.fix_type is not None and self.fix_type < mav2.GPS_FIX_TYPE_3D_FIX:
+            return f"GPS fix lost (GPS_RAW_INT fix type {self.fix_type})"
+        if self.gps_unhealthy:
+            return "GPS reported unhealthy (SYS_STATUS)"
+        if self.ekf_bad:
+            return "EKF has no trustworthy horizontal position (EKF_STATUS_REPORT)"
+        if self.estimator_bad:
+            return "estimator has no trustworthy horizontal position (ESTIMATOR_STATUS)"
+        if self.text_glitch_at is not None and now_s - self.text_glitch_at < self.cfg.text_hold_s:
+            return "the vehicle reported a GPS glitch (STATUSTEXT)"
+        if now_s < self.jump_until:
+            return f"position jumped {self.last_jump_m:.1f} m, more than the vehicle can fly"
+        return None

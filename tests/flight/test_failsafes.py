@@ -1,0 +1,92 @@
+"""TakeoverWatch tells the autopilot's own link-loss failsafe from a pilot's mode change."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+from companion.flight.dialects import ARDUPILOT, PX4
+from companion.flight.failsafes import FailsafeConfig, TakeoverWatch
+from companion.flight.vehicle import VehicleState
+
+
+class _FakeVehicle:
+    def __init__(self, dialect) -> None:
+        self.dialect = dialect
+        self.target = (1, 1)
+        self.state = VehicleState()
+        self.last_stream_gap = None
+        self.time_scale = 1.0
+        self.commanding = True
+        self.setpoint_ne = np.array([5.0, 5.0])
+
+    def position_ne(self) -> np.ndarray:
+        return np.array([1.0, 2.0])
+
+    def hold_here(self) -> None:
+        self.setpoint_ne = self.position_ne()
+        self.commanding = True
+
+
+def _hb(dialect, mode: str):
+    if dialect.is_px4:
+        main, sub = {"AUTO.RTL": (4, 5), "OFFBOARD": (6, 0), "POSCTL": (3, 0), "MANUAL": (1, 0)}[mode]
+        custom = main << 16 | sub << 24
+    else:
+        custom = {"GUIDED": 4, "RTL": 6, "LOITER": 5, "STABILIZE": 0}[mode]
+    m = mav2.MAVLink_heartbeat_message(2, dialect.autopilot, mav2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+                                       | mav2.MAV_MODE_FLAG_SAFETY_ARMED, custom, 4, 3)
+    m._header = mav2.MAVLink_header(0, srcSystem=1, srcComponent=1)
+    return m
+
+
+def test_px4_rtl_right_after_a_short_outage_is_a_link_event_not_a_takeover():
+    v = _FakeVehicle(PX4)
+    now = time.monotonic()
+    v.state.last_outage = (now - 2.5, now)  # 2.5 s silence: below the 3 s link-loss threshold
+    w = TakeoverWatch(v, FailsafeConfig())
+    w.armed = True
+    w.on_message(_hb(PX4, "AUTO.RTL"))
+    assert w.mode_seen is None and w.failsafe_mode == "AUTO.RTL"
+    # hold where it is now (PX4 returns to OFFBOARD once setpoints flow), not the old target
+    assert v.commanding and np.array_equal(v.setpoint_ne, [1.0, 2.0])
+
+
+def test_a_mode_change_without_a_gap_is_a_pilot():
+    v = _FakeVehicle(PX4)
+    w = TakeoverWatch(v, FailsafeConfig())
+    w.armed = True
+    w.on_message(_hb(PX4, "AUTO.RTL"))
+    assert w.mode_seen == "AUTO.RTL" and not v.commanding
+
+
+def test_a_non_failsafe_mode_after_a_gap_is_still_a_pilot():
+    v = _FakeVehicle(PX4)
+    now = time.monotonic()
+    v.state.last_outage = (now - 2.0, now)
+    w = TakeoverWatch(v, FailsafeConfig())
+    w.armed = True
+    w.on_message(_hb(PX4, "MANUAL"))
+    assert w.mode_seen == "MANUAL"
+
+
+def test_our_own_stream_stall_counts_as_a_gap():
+    v = _FakeVehicle(PX4)
+    now = time.monotonic()
+    v.last_stream_gap = (now - 1.3, now - 0.2)
+    w = TakeoverWatch(v, FailsafeConfig())
+    w.armed = True
+    w.on_message(_hb(PX4, "AUTO.RTL"))
+    assert w.failsafe_mode == "AUTO.RTL"
+
+
+def test_ardupilot_failsafe_after_a_gap_stops_commanding():
+    v = _FakeVehicle(ARDUPILOT)
+    now = time.monotonic()
+    v.state.last_outage = (now - 4.0, now)
+    w = TakeoverWatch(v, FailsafeConfig())
+    w.armed = True
+    w.on_message(_hb(ARDUPILOT, "RTL"))
+    assert w.failsafe_mode == "RTL" and not v.commanding and w.mode_seen is None

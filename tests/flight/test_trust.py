@@ -1,0 +1,72 @@
+"""PositionTrust: the GPS/EKF signals and jumps that make a position unfit to plan from."""
+
+from __future__ import annotations
+
+from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+from companion.flight.trust import PositionTrust, TrustConfig
+
+M = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
+
+
+def _sys_status(gps_healthy: bool):
+    bits = mav2.MAV_SYS_STATUS_SENSOR_GPS | mav2.MAV_SYS_STATUS_SENSOR_3D_GYRO
+    health = bits if gps_healthy else bits & ~mav2.MAV_SYS_STATUS_SENSOR_GPS
+    return mav2.MAVLink_sys_status_message(bits, bits, health, 0, 12000, 0, 90, 0, 0, 0, 0, 0, 0)
+
+
+def test_healthy_by_default_and_with_a_steady_track():
+    t = PositionTrust()
+    for k in range(50):
+        t.on_position(0.5 * k * 0.1 * 10, 0.0, 5.0, 0.0, k * 0.1)  # 5 m/s north, 10 Hz
+    assert t.reason(5.0) is None
+    assert t.jumps == 0
+
+
+def test_a_21_m_jump_is_not_trusted_until_it_settles():
+    t = PositionTrust(TrustConfig(settle_s=3.0))
+    t.on_position(10.0, 10.0, 0.0, 0.0, 0.0)
+    t.on_position(10.0, 10.0, 0.0, 0.0, 0.1)
+    t.on_position(25.0, 25.0, 0.0, 0.0, 0.2)  # the mock's glitch: +15 m, +15 m
+    assert "jumped 21.2 m" in t.reason(0.3)
+    assert t.reason(3.1) is not None  # settles 3 s after the jump at t = 0.2
+    assert t.reason(3.3) is None
+    assert t.jumps == 1
+
+
+def test_a_position_after_an_outage_is_not_a_jump():
+    t = PositionTrust()
+    t.on_position(0.0, 0.0, 0.0, 0.0, 0.0)
+    t.on_position(15.0, 0.0, 5.0, 0.0, 3.0)  # 3 s silence: the vehicle flew on
+    assert t.reason(3.0) is None
+
+
+def test_gps_fix_sys_status_ekf_and_estimator_flags():
+    t = PositionTrust()
+    t.on_message(mav2.MAVLink_gps_raw_int_message(0, 2, 0, 0, 0, 100, 100, 0, 0, 6), 0.0)
+    assert "fix lost" in t.reason(0.0)
+    t.on_message(mav2.MAVLink_gps_raw_int_message(0, 3, 0, 0, 0, 100, 100, 0, 0, 12), 0.1)
+    assert t.reason(0.1) is None
+    t.on_message(_sys_status(False), 0.2)
+    assert "SYS_STATUS" in t.reason(0.2)
+    t.on_message(_sys_status(True), 0.3)
+    assert t.reason(0.3) is None
+    good = mav2.EKF_ATTITUDE | mav2.EKF_POS_HORIZ_ABS | mav2.EKF_POS_HORIZ_REL
+    t.on_message(mav2.MAVLink_ekf_status_report_message(good | mav2.EKF_GPS_GLITCHING, 0.1, 0.9, 0.1, 0.1, 0.1), 0.4)
+    assert "EKF_STATUS_REPORT" in t.reason(0.4)
+    t.on_message(mav2.MAVLink_ekf_status_report_message(good, 0.1, 0.1, 0.1, 0.1, 0.1), 0.5)
+    assert t.reason(0.5) is None
+    bad_est = mav2.ESTIMATOR_ATTITUDE  # no absolute horizontal position
+    t.on_message(mav2.MAVLink_estimator_status_message(0, bad_est, 0, 0, 0, 0, 0, 0, 0, 0), 0.6)
+    assert "ESTIMATOR_STATUS" in t.reason(0.6)
+
+
+def test_glitch_statustext_until_cleared_or_expired():
+    t = PositionTrust(TrustConfig(text_hold_s=10.0))
+    t.on_message(mav2.MAVLink_statustext_message(2, b"GPS Glitch or Compass error"), 1.0)
+    assert "GPS glitch" in t.reason(2.0)
+    t.on_message(mav2.MAVLink_statustext_message(6, b"Glitch cleared"), 3.0)
+    assert t.reason(3.0) is None
+    t.on_message(mav2.MAVLink_statustext_message(2, b"GPS Glitch"), 4.0)
+    assert t.reason(13.9) is not None
+    assert t.reason(14.1) is None  # a lost "cleared" text does not ground the flight forever
