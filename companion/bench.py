@@ -3,6 +3,8 @@
 Sections: ``step`` — one planning step (μs p50/p99) by population N and visible rectangles,
 I = 8; ``path`` — one whole path on each paper map (ms p50); ``experiments`` — evaluations/s
 and experiment rows per executor (from companion.experiments, when present); ``all``.
+``soak`` and ``fuzz`` (never part of ``all``: minutes to hours) are :func:`run_soak_bench` and
+:func:`run_fuzz_bench` (companion.stress).
 """
 
 from __future__ import annotations
@@ -92,7 +94,9 @@ def run_bench(what: str = "all", quick: bool = False, profile: str | None = None
     from rich.table import Table
 
     if what not in ("all", "step", "path", "experiments", "suite"):
-        print(f"error: unknown bench section {what!r} (all, step, path, experiments, suite)")
+        import sys
+
+        print(f"error: unknown bench section {what!r} (all, step, path, experiments, suite, soak, fuzz)", file=sys.stderr)
         return 2
     con = Console()
     if not con.is_terminal:  # piped into a file: do not squeeze the tables into 80 columns
@@ -143,3 +147,133 @@ def run_bench(what: str = "all", quick: bool = False, profile: str | None = None
             for table in bench_suite_rows(quick=quick, profile=profile, sensing=sensing):
                 con.print(table)
     return 0
+
+
+# ------------------------------------------------------------------------------------ soak, fuzz
+def _console():
+    from rich.console import Console
+
+    con = Console()
+    return con if con.is_terminal else Console(width=160)
+
+
+def _write_json(path: str | None, obj: dict) -> None:
+    if path is not None:
+        import json
+
+        Path(path).write_text(json.dumps(obj, indent=1) + "\n", encoding="utf-8")
+
+
+def check_json_path(path: str | None) -> None:
+    """``--json FILE``: its directory must exist (checked before anything flies)."""
+    from companion.errors import BeelineError
+
+    if path is None:
+        return
+    p = Path(path)
+    if p.is_dir():
+        raise BeelineError(f"--json {path}: is a directory")
+    if not (p.parent if str(p.parent) else Path(".")).is_dir():
+        raise BeelineError(f"--json {path}: directory {p.parent} does not exist")
+
+
+def run_soak_bench(flights: int, seed: int, jobs: int = 1, json_path: str | None = None, speedup: float = 10.0,
+                   timeout_s: float = 180.0, small_maps: bool = False, progress: bool = True) -> int:
+    """``beeline bench soak``: fly, print the table and every failure's cause, write the JSON.
+    Exit 0 when no flight crashed, hung or exited 0 with a breach, else 1 (a report, not a test)."""
+    import sys
+
+    from rich.table import Table
+
+    from companion.stress.scenarios import DrawConfig
+    from companion.stress.soak import SoakConfig, run_soak
+
+    cfg = SoakConfig(flights=flights, seed=seed, jobs=jobs, speedup=speedup, timeout_s=timeout_s,
+                     draw=DrawConfig(small_maps=small_maps))
+    check_json_path(json_path)
+    con = _console()
+    con.print(f"machine: {_machine()}")
+
+    def on_flight(rec, done: int, total: int) -> None:
+        if progress:
+            print(f"[{done}/{total}] flight {rec.index}: {rec.exit_name} {rec.outcome}, breaches {rec.breaches}, "
+                  f"{rec.wall_s:.1f} s — {rec.reason[:100]}", file=sys.stderr, flush=True)
+
+    t0 = time.monotonic()
+    rep = run_soak(cfg, on_flight)
+    wall = time.monotonic() - t0
+    s = rep.summary()
+    con.print(f"soak: {flights} flights, seed {seed}, speedup {speedup:g}, {jobs} job(s), {wall:.0f} s wall")
+    t = Table()
+    t.add_column("measure")
+    t.add_column("value", justify="right")
+    for k in ("flights", "arrivals", "arrivals_without_glitch", "arrivals_with_glitch", "flights_with_breach",
+              "breaches", "breaches_not_reported", "breach_flights_without_glitch", "crashes", "hangs"):
+        t.add_row(k.replace("_", " "), str(s[k]))
+    con.print(t)
+    causes = rep.causes()
+    if causes:
+        c = Table(title="causes of the flights that did not succeed")
+        c.add_column("flights", justify="right")
+        c.add_column("exit code: reason")
+        for key, n in causes:
+            c.add_row(str(n), key)
+        con.print(c)
+        f = Table(title="each failure")
+        for col in ("flight", "draw", "exit", "breaches", "reason"):
+            f.add_column(col)
+        from companion.stress.scenarios import FlightDraw
+
+        for r in rep.records:
+            if r.outcome != "ok":
+                f.add_row(str(r.index), FlightDraw.from_json(r.draw).describe(), f"{r.exit_code} {r.exit_name}",
+                          str(r.breaches), r.reason[:120])
+        con.print(f)
+    _write_json(json_path, {**rep.to_json(), "wall_s": round(wall, 1), "machine": _machine()})
+    if json_path:
+        con.print(f"wrote {json_path}")
+    bad = s["crashes"] + s["hangs"] + s["breaches_not_reported"]
+    return 0 if bad == 0 else 1
+
+
+def run_fuzz_bench(packets: int, seed: int, target: str = "both", json_path: str | None = None, rate: float = 2000.0,
+                   ports: int = 32, speedup: float = 10.0, max_time_s: float = 900.0, dialect: str = "ardupilot") -> int:
+    """``beeline bench fuzz``: print one row per target run and the totals, write the JSON.
+    Exit 0 when nothing crashed or hung, no target changed and no legitimate client was locked out."""
+    import sys
+
+    from rich.table import Table
+
+    from companion.stress.fuzz import FuzzConfig, run_fuzz
+
+    cfg = FuzzConfig(packets=packets, seed=seed, target=target, rate_pps=rate, ports=ports, speedup=speedup,
+                     max_time_s=max_time_s, dialect=dialect)
+    check_json_path(json_path)
+    con = _console()
+    con.print(f"machine: {_machine()}")
+
+    def on_target(r) -> None:
+        print(f"{r.target}: {r.packets} packets, exit {r.exit_code}, crashed {r.crashed}, hung {r.hung}, "
+              f"{r.wall_s:.1f} s {r.reason[:100]}", file=sys.stderr, flush=True)
+
+    rep = run_fuzz(cfg, on_target)
+    con.print(f"fuzz: {packets} packets per side, seed {seed}, at most {rate:g} packets/s from {ports} ports")
+    t = Table()
+    for col in ("target", "packets", "crash", "hang", "RSS before kB", "RSS after kB", "answers after",
+                "locked out", "to fuzzer", "target changed", "arrived", "breaches", "exit", "reason"):
+        t.add_column(col)
+    for r in rep.targets:
+        t.add_row(r.target, str(r.packets), str(r.crashed), str(r.hung), str(r.rss_before_kb), str(r.rss_after_kb),
+                  str(r.legit_answers_after) if r.target.startswith("sim") else "-", str(r.legit_locked_out),
+                  str(r.replies_to_fuzzer), str(r.target_changed) + (f" {r.foreign_targets}" if r.foreign_targets else ""),
+                  "-" if r.arrived is None else str(r.arrived), "-" if r.breaches is None else str(r.breaches),
+                  str(r.exit_code), r.reason[:80])
+    con.print(t)
+    s = rep.summary()
+    for side, v in s.items():
+        con.print(f"{side}: " + ", ".join(f"{k.replace('_', ' ')} {x}" for k, x in v.items() if x is not None))
+    _write_json(json_path, {**rep.to_json(), "machine": _machine()})
+    if json_path:
+        con.print(f"wrote {json_path}")
+    bad = sum(v["crashes"] + v["hangs"] + v["legit_locked_out"] + v["target_changed"] for v in s.values())
+    return 0 if bad == 0 else 1

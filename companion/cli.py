@@ -95,10 +95,15 @@ def fences_show(
 ) -> None:
     """Print what was loaded from a fence file: frame, zones, points."""
     from companion.errors import BeelineError
+    from companion.fileio import check_output_path
     from companion.geo.describe import describe_fences
     from companion.geo.formats import load_fences
 
     try:
+        if plot is not None:
+            if not plot.lower().endswith(".png"):
+                raise BeelineError(f"--plot {plot}: use a .png file")
+            check_output_path(plot, "--plot")
         fs = load_fences(_shipped(file))
     except BeelineError as exc:
         _fail(str(exc))
@@ -117,9 +122,11 @@ def fences_convert(
 ) -> None:
     """Convert a fence file to another format (geographic formats need an origin)."""
     from companion.errors import BeelineError
+    from companion.fileio import check_output_path
     from companion.geo.formats import load_fences, save_fences
 
     try:
+        check_output_path(dst, "output")  # before reading: nothing is loaded for a path that cannot be written
         save_fences(load_fences(_shipped(src)), dst)
     except BeelineError as exc:
         _fail(str(exc))
@@ -148,7 +155,8 @@ def fly(
     distance: str = typer.Option("ray", help="ray or exact."),
     margin: float = typer.Option(2.0, help="Safety margin around every zone, metres."),
     seed: int = typer.Option(0, help="Planner seed."),
-    log: Optional[str] = typer.Option(None, help="Flight log, JSON lines."),
+    log: Optional[str] = typer.Option(None, help="Flight log, JSON lines. An existing FILE is never replaced (exit 2) unless --overwrite-log."),
+    overwrite_log: bool = typer.Option(False, help="Replace an existing --log FILE."),
     signing_key: Optional[str] = typer.Option(None, help="MAVLink 2 signing key: 64 hex digits or a passphrase."),
     quiet: bool = typer.Option(False, help="No live status line."),
     rate: float = typer.Option(10.0, help="Setpoint stream rate, Hz."),
@@ -161,6 +169,10 @@ def fly(
     stuck_retries: int = typer.Option(0, help="After a hold for no progress, try again this many times."),
     ready_timeout: float = typer.Option(20.0, help="Seconds to wait for the vehicle (heartbeat, position, home) before giving up."),
     time_scale: float = typer.Option(1.0, help="Vehicle seconds per wall second: the mock vehicle's --speedup (1 for a real vehicle)."),
+    allow_no_fences: bool = typer.Option(False, help="Fly even when the fence source (e.g. --fences-from-vehicle) holds no zone."),
+    target_system: Optional[int] = typer.Option(None, help="Fly only the autopilot with this MAVLink system id (default: the first heard, then only it)."),
+    target_component: Optional[int] = typer.Option(None, help="... and this component id (default: the first autopilot component heard)."),
+    signing_state: Optional[str] = typer.Option(None, help="File keeping the MAVLink 2 signing timestamps across restarts (replay protection); needs --signing-key."),
 ) -> None:
     """Fly a vehicle around its no-fly zones, streaming cABC setpoints (ArduPilot GUIDED / PX4 OFFBOARD)."""
     options = dict(locals())
@@ -173,19 +185,26 @@ def fly(
 def demo(
     map: str = typer.Option("geofences/map1.json", help="Scenario to fly."),
     dialect: str = typer.Option("ardupilot", help="Mock vehicle dialect: ardupilot or px4."),
-    speedup: float = typer.Option(10.0, help="Simulated time runs this many times faster."),
+    # numbers are taken as text and parsed by the demo, so a bad value is one line, not click's box
+    speedup: str = typer.Option("10", metavar="X", help="Simulated time runs this many times faster (0.1..100)."),
     out: Optional[str] = typer.Option(None, help="Picture of the flown track (default beeline-demo-MAP-DIALECT.png)."),
     log: Optional[str] = typer.Option(None, help="Flight log, JSON lines."),
     quiet: bool = typer.Option(False, help="No live status line."),
-    seed: int = typer.Option(0, help="Planner seed."),
-    alt: float = typer.Option(10.0, help="Flight altitude, metres."),
+    seed: str = typer.Option("0", metavar="N", help="Planner seed (integer >= 0)."),
+    alt: str = typer.Option("10", metavar="M", help="Flight altitude, metres."),
+    loss: Optional[str] = typer.Option(None, metavar="P", help="Mock vehicle: drop each datagram (both ways) with probability P (0..1)."),
+    latency: Optional[str] = typer.Option(None, metavar="MS", help="Mock vehicle: delay each datagram (both ways) by MS milliseconds."),
+    outage: Optional[str] = typer.Option(None, metavar="START,DUR", help="Mock vehicle: link outage from START for DUR simulated seconds."),
+    gps_glitch: Optional[str] = typer.Option(None, metavar="T", help="Mock vehicle: GPS glitch at simulated time T seconds."),
 ) -> None:
-    """Start the mock vehicle and the companion on loopback, fly a map, land, print a summary.
+    """Start the mock vehicle and the companion on loopback, fly a map, land, print a summary and what the
+    companion did about the injected faults.
 
-    Exit 0 only if the goal was reached with no fence breach counted by the vehicle."""
+    Exit 0 only if the goal was reached with no fence breach counted by the vehicle; 2 on bad input."""
     from companion.flight.commands import demo_command
 
-    raise typer.Exit(demo_command(map=_shipped(map), dialect=dialect, speedup=speedup, out=out, log=log, quiet=quiet, seed=seed, alt=alt))
+    raise typer.Exit(demo_command(map=_shipped(map), dialect=dialect, speedup=speedup, out=out, log=log, quiet=quiet,
+                                  seed=seed, alt=alt, loss=loss, latency=latency, outage=outage, gps_glitch=gps_glitch))
 
 
 @app.command(context_settings={"allow_extra_args": True, "ignore_unknown_options": True, "help_option_names": []})
@@ -228,27 +247,135 @@ def experiment(
 
 @app.command()
 def bench(
-    what: str = typer.Argument("all", help="all, step, path, experiments or suite."),
+    what: str = typer.Argument("all", help="all, step, path, experiments, suite, soak or fuzz."),
     quick: bool = typer.Option(False, help="Fewer repetitions (suite: 22 maps instead of 210)."),
     profile: Optional[str] = typer.Option(None, help="suite: only this profile (paper, safe, memory, guided; default all)."),
     sensing: Optional[str] = typer.Option(None, help="suite: only this sensing mode (region or known; default both)."),
+    flights: Optional[str] = typer.Option(None, metavar="N", help="soak: randomized faulty loopback flights (default 10)."),
+    packets: Optional[str] = typer.Option(None, metavar="N", help="fuzz: hostile datagrams per side (default 10000)."),
+    seed: Optional[str] = typer.Option(None, metavar="S", help="soak/fuzz: root seed of the numpy SeedSequence (default 0)."),
+    jobs: Optional[str] = typer.Option(None, metavar="J", help="soak: flights flown at once, one process each (default 1)."),
+    target: Optional[str] = typer.Option(None, help="fuzz: sim (the mock vehicle), fly (a flying companion) or both (default)."),
+    json_out: Optional[str] = typer.Option(None, "--json", metavar="FILE", help="soak/fuzz: write the full record here."),
+    speedup: Optional[str] = typer.Option(None, metavar="X", help="soak/fuzz: the mock vehicle's speedup, 1..50 (default 10)."),
+    timeout: Optional[str] = typer.Option(None, metavar="S", help="soak: hard wall-clock limit per flight, seconds (default 180)."),
+    small_maps: bool = typer.Option(False, "--small-maps", help="soak: only small random maps (the CI smoke test)."),
+    rate: Optional[str] = typer.Option(None, metavar="PPS", help="fuzz: at most this many datagrams per second (default 2000)."),
+    ports: Optional[str] = typer.Option(None, metavar="K", help="fuzz: source ports the datagrams come from (default 32)."),
+    max_time: Optional[str] = typer.Option(None, metavar="S", help="fuzz: wall-clock bound of the whole run, seconds (default 900)."),
 ) -> None:
     """Measure the planner: one step by N and obstacle count, whole paths, evaluations/s, experiment rows,
-    the benchmark suite (success, safety, path ratio to the optimum, plan time per family)."""
-    from companion.bench import run_bench
+    the benchmark suite (success, safety, path ratio to the optimum, plan time per family). `soak` flies N
+    randomized faulty loopback flights; `fuzz` sends hostile traffic at the mock vehicle and a flying companion.
+
+    soak/fuzz exit 0 when nothing crashed, hung, hid a breach or changed target; 1 otherwise; 2 on bad input."""
     from companion.errors import BeelineError
 
+    stress = {"--flights": flights, "--packets": packets, "--seed": seed, "--jobs": jobs, "--target": target,
+              "--json": json_out, "--speedup": speedup, "--timeout": timeout, "--rate": rate, "--ports": ports,
+              "--max-time": max_time, "--small-maps": small_maps or None}
+    own = {"soak": ("--flights", "--seed", "--jobs", "--json", "--speedup", "--timeout", "--small-maps"),
+           "fuzz": ("--packets", "--seed", "--target", "--json", "--speedup", "--rate", "--ports", "--max-time")}
     if what != "suite" and (profile is not None or sensing is not None):
         _fail("--profile and --sensing apply to `beeline bench suite` only")
+    for opt, value in stress.items():
+        if value is not None and opt not in own.get(what, ()):
+            _fail(f"{opt} does not apply to `beeline bench {what}`")
     try:
-        code = run_bench(what, quick=quick, profile=profile, sensing=sensing)
-    except BeelineError as exc:
+        if what == "soak":
+            from companion.bench import run_soak_bench
+
+            code = run_soak_bench(_bench_int(flights, 10, "--flights", 1, 100_000), _bench_int(seed, 0, "--seed", 0, 2**63 - 1),
+                                  _bench_int(jobs, 1, "--jobs", 1, 64), json_out, _bench_num(speedup, 10.0, "--speedup", 1, 50),
+                                  _bench_num(timeout, 180.0, "--timeout", 1, 3600), small_maps=small_maps)
+        elif what == "fuzz":
+            from companion.bench import run_fuzz_bench
+
+            if target is not None and target not in ("sim", "fly", "both"):
+                _fail(f"--target must be sim, fly or both, got {target!r}")
+            code = run_fuzz_bench(_bench_int(packets, 10_000, "--packets", 1, 10_000_000), _bench_int(seed, 0, "--seed", 0, 2**63 - 1),
+                                  target or "both", json_out, _bench_num(rate, 2000.0, "--rate", 10, 100_000),
+                                  _bench_int(ports, 32, "--ports", 1, 1024), _bench_num(speedup, 10.0, "--speedup", 1, 50),
+                                  _bench_num(max_time, 900.0, "--max-time", 1, 86_400))
+        else:
+            from companion.bench import run_bench
+
+            code = run_bench(what, quick=quick, profile=profile, sensing=sensing)
+    except (BeelineError, ValueError) as exc:
         _fail(str(exc))
     raise typer.Exit(code)
 
 
-def main() -> None:
-    app()
+def _bench_int(text: str | None, default: int, what: str, lo: int, hi: int) -> int:
+    if text is None:
+        return default
+    try:
+        v = int(str(text).strip())
+    except ValueError:
+        _fail(f"{what} must be an integer, got {text!r}")
+    if not lo <= v <= hi:
+        _fail(f"{what} must be {lo}..{hi}, got {v}")
+    return v
+
+
+def _bench_num(text: str | None, default: float, what: str, lo: float, hi: float) -> float:
+    import math
+
+    if text is None:
+        return default
+    try:
+        v = float(str(text).strip())
+    except ValueError:
+        _fail(f"{what} must be a number, got {text!r}")
+    if not (math.isfinite(v) and lo <= v <= hi):
+        _fail(f"{what} must be {lo:g}..{hi:g}, got {text!r}")
+    return v
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
+def main(argv: list[str] | None = None) -> None:
+    """The ``beeline`` entry point: the typer app, with every way out made SPEC §8-shaped — a
+    usage error (unknown option, a value of the wrong type) is one ``error:`` line and exit 2,
+    not click's box; a BeelineError that escapes a command (also from inside an asyncio
+    TaskGroup's ExceptionGroup) is its one-line message and its exit code."""
+    try:  # typer >= 0.20 carries its own copy of click
+        from typer._click import exceptions as cx
+    except ImportError:  # pragma: no cover - older typer on the real click
+        from click import exceptions as cx
+
+    from companion.errors import BeelineError
+    from companion.unwrap import first_error
+
+    no_args_help = getattr(cx, "NoArgsIsHelpError", ())
+    try:
+        code = app(args=argv, standalone_mode=False)
+    except no_args_help as exc:  # `beeline` / `beeline fences` alone: the help
+        exc.show()
+        code = exc.exit_code
+    except cx.UsageError as exc:
+        cmd = exc.ctx.command_path if exc.ctx is not None else "beeline"
+        print(f"error: {_one_line(exc.format_message())} (see `{cmd} --help`)", file=sys.stderr)
+        code = EXIT_BAD_INPUT
+    except typer.Abort:
+        code = 130
+    except BaseException as exc:  # noqa: BLE001 - reduced to its one error below, or re-raised
+        err = first_error(exc)
+        if isinstance(err, KeyboardInterrupt):
+            print("interrupted", file=sys.stderr)
+            code = 130
+        elif isinstance(err, BeelineError):
+            print(f"error: {_one_line(str(err))}", file=sys.stderr)
+            code = getattr(err, "exit_code", EXIT_BAD_INPUT)
+        elif isinstance(exc, (SystemExit, typer.Exit)):
+            raise
+        elif err is not exc:
+            raise err from exc
+        else:
+            raise
+    sys.exit(code if isinstance(code, int) else 0)
 
 
 if __name__ == "__main__":

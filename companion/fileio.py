@@ -6,6 +6,8 @@ import os
 import tempfile
 from pathlib import Path
 
+from companion.errors import ConfigError
+
 
 def atomic_write(path: str | os.PathLike, text: str) -> None:
     """Write ``text`` to ``path`` atomically: a temporary file in the same directory, fsync,
@@ -29,3 +31,22 @@ def atomic_write(path: str | os.PathLike, text: str) -> None:
             pass
         raise
 
+
+
+def check_output_path(path: str | os.PathLike, option: str) -> None:
+    """Refuse, before any work, an output ``path`` that cannot be written: its directory is
+    missing (Beeline creates no directories), is not a directory or not writable, or ``path``
+    itself is a directory. Raises ConfigError naming ``option`` (e.g. ``--out``); writes nothing."""
+    text = str(path)
+    if not text.strip():
+        raise ConfigError(f"{option}: empty file name")
+    target = Path(text)
+    if target.is_dir():
+        raise ConfigError(f"{option} {text}: is a directory, not a file")
+    parent = target.parent if str(target.parent) else Path(".")
+    if not parent.exists():
+        raise ConfigError(f"{option} {text}: directory {parent} does not exist (Beeline creates no directories)")
+    if not parent.is_dir():
+        raise ConfigError(f"{option} {text}: {parent} is not a directory")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ConfigError(f"{option} {text}: directory {parent} is not writable")

@@ -1,7 +1,10 @@
 """Command line of the mock vehicle (`python -m sim`, `beeline sim`): parse options, run until SIGINT/SIGTERM.
 
 Prints exactly one line on stdout once the socket is bound: "SIM LISTEN HOST PORT". Exit codes:
-0 after a clean stop, 2 for bad options or unreadable fence files.
+0 after a clean stop, 2 for bad options or unreadable fence / signing-state files — always ONE
+line on stderr naming the option or file (the parser's `error` is overridden: no usage dump).
+An option value that starts with '-' and a digit (``--home -33.9,151.2,10``) is a value, not an
+option.
 """
 
 from __future__ import annotations
@@ -10,11 +13,29 @@ import argparse
 import asyncio
 import logging
 import math
+import re
 import signal
 import sys
+from pathlib import Path
 
-from .fences import FenceError
+from .fences import FenceError, Origin, load_fence_file
+from .signing import SigningStateError
 from .vehicle import DEFAULT_HOME, MockVehicle, VehicleConfig
+
+MAX_INSTANCE = 255                      # -I: keeps 14550 + 10*N a valid port
+MAX_FENCE_FILE_BYTES = 64 * 1024 * 1024  # --fences larger than this is refused before it is read
+_NEGATIVE_VALUE = re.compile(r"^-\.?\d")
+
+
+class UsageError(Exception):
+    """A bad command line (reported as one line, exit 2)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """ArgumentParser that raises UsageError instead of printing the usage and exiting."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise UsageError(message)
 
 log = logging.getLogger("sim")
 
@@ -87,6 +108,26 @@ def _key(value: str) -> bytes:
     return key
 
 
+def _instance(value: str) -> int:
+    try:
+        n = int(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {value!r}") from None
+    if not 0 <= n <= MAX_INSTANCE:
+        raise argparse.ArgumentTypeError(f"must be 0..{MAX_INSTANCE}, got {n}")
+    return n
+
+
+def _sysid(value: str) -> int:
+    try:
+        n = int(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {value!r}") from None
+    if not 1 <= n <= 255:
+        raise argparse.ArgumentTypeError(f"must be 1..255, got {n}")
+    return n
+
+
 def _prob(value: str) -> float:
     try:
         p = float(value)
@@ -115,7 +156,7 @@ def _positive(value: str) -> float:
 
 
 def build_parser(prog: str = "python -m sim") -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog=prog,
         description="Mock SITL-style MAVLink 2 multicopter (ArduCopter or PX4 dialect) over UDP. "
                     "Sends telemetry to every --out target from the socket it receives on, and answers "
@@ -127,9 +168,10 @@ def build_parser(prog: str = "python -m sim") -> argparse.ArgumentParser:
                         "for ardupilot, udp:127.0.0.1:14540 for px4 (+10*instance). 'none' disables")
     p.add_argument("--listen", type=_udp, metavar="udp:HOST:PORT",
                    help="bind this address (port 0 = any free port); default: an ephemeral port")
-    p.add_argument("-I", "--instance", type=int, default=0, metavar="N",
-                   help="instance number: adds 10*N to the default --out port and to a non-zero --listen port")
-    p.add_argument("--sysid", type=int, default=1, help="MAVLink system id (default 1); compid is always 1")
+    p.add_argument("-I", "--instance", type=_instance, default=0, metavar="N",
+                   help=f"instance number 0..{MAX_INSTANCE}: adds 10*N to the default --out port and to a "
+                        "non-zero --listen port")
+    p.add_argument("--sysid", type=_sysid, default=1, help="MAVLink system id 1..255 (default 1); compid is always 1")
     p.add_argument("--home", type=_home, default=DEFAULT_HOME, metavar="LAT,LON,ALT,HDG",
                    help="home = EKF origin: degrees, degrees, metres AMSL, heading degrees (default %(default)s)")
     p.add_argument("--speedup", type=_positive, default=1.0, metavar="K",
@@ -146,6 +188,9 @@ def build_parser(prog: str = "python -m sim") -> argparse.ArgumentParser:
     p.add_argument("--gps-glitch", type=_nonneg, metavar="T",
                    help="at simulated time T the reported position jumps 15 m N and E for 10 s (truth unchanged)")
     p.add_argument("--signing-key", type=_key, metavar="HEX", help="MAVLink 2 signing key (64 hex digits): sign outgoing")
+    p.add_argument("--signing-state", metavar="FILE",
+                   help="keep the last signing timestamp of every stream in FILE (created if missing) so a "
+                        "restarted vehicle rejects replays of frames it accepted before; default: not kept")
     p.add_argument("--require-signing", action="store_true",
                    help="ignore unsigned COMMAND_*, SET_POSITION_TARGET_*, SET_MODE, MISSION_*, PARAM_SET")
     p.add_argument("--param", action="append", type=_param, default=[], metavar="NAME=VALUE",
@@ -165,12 +210,71 @@ def config_from_args(ns: argparse.Namespace) -> VehicleConfig:
     listen = ns.listen
     if listen is not None and listen[1] != 0:
         listen = (listen[0], listen[1] + offset)
+        if listen[1] > 65535:
+            raise ValueError(f"-I {ns.instance}: --listen port {listen[1]} is above 65535")
     return VehicleConfig(
         dialect=ns.dialect, sysid=ns.sysid, home=ns.home, speedup=ns.speedup,
         out=tuple(outs) if outs else None, listen=listen, fences_path=ns.fences, log_path=ns.log,
         loss=ns.loss, latency_ms=ns.latency, outage=ns.outage, reject_arm=ns.reject_arm,
         gps_glitch_at_s=ns.gps_glitch, signing_key=ns.signing_key, require_signing=ns.require_signing,
-        seed=ns.seed, params=dict(ns.param))
+        seed=ns.seed, params=dict(ns.param), signing_state_path=ns.signing_state)
+
+
+def _value_options(parser: argparse.ArgumentParser) -> set[str]:
+    """Option strings that take exactly one value."""
+    return {s for a in parser._actions if a.option_strings and a.nargs is None and a.const is None
+            and not isinstance(a, (argparse._StoreTrueAction, argparse._CountAction))
+            for s in a.option_strings}
+
+
+def _join_negative_values(argv: list[str], parser: argparse.ArgumentParser) -> list[str]:
+    """`--home -33.9,151.2,10` -> `--home=-33.9,151.2,10`: argparse would take the value for an option."""
+    takes = _value_options(parser)
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        tok = argv[i]
+        if tok in takes and i + 1 < len(argv) and _NEGATIVE_VALUE.match(argv[i + 1]):
+            out.append(f"{tok}={argv[i + 1]}" if tok.startswith("--") else f"{tok}{argv[i + 1]}")
+            i += 2
+            continue
+        if tok == "--":
+            out.extend(argv[i:])
+            break
+        out.append(tok)
+        i += 1
+    return out
+
+
+def _check_files(ns: argparse.Namespace) -> None:
+    """Read the fence file and check the signing-state location now: one-line errors, nothing started."""
+    if ns.fences is not None:
+        path = Path(ns.fences)
+        try:
+            size = path.stat().st_size
+        except OSError as exc:
+            raise ValueError(f"--fences {ns.fences}: cannot read ({exc.strerror})") from None
+        if size > MAX_FENCE_FILE_BYTES:
+            raise ValueError(f"--fences {ns.fences}: larger than {MAX_FENCE_FILE_BYTES // (1024 * 1024)} MiB")
+        lat, lon, alt, _ = ns.home
+        try:
+            load_fence_file(path, Origin(lat, lon, alt))
+        except FenceError as exc:
+            raise ValueError(f"--fences: {exc}") from None
+        except UnicodeDecodeError:
+            raise ValueError(f"--fences {ns.fences}: not a text file (not UTF-8)") from None
+        except (ValueError, TypeError, KeyError, IndexError, RecursionError, MemoryError) as exc:
+            raise ValueError(f"--fences {ns.fences}: invalid fence file ({type(exc).__name__})") from None
+    if ns.signing_state is not None:
+        parent = Path(ns.signing_state).resolve().parent
+        if not parent.is_dir():
+            raise ValueError(f"--signing-state {ns.signing_state}: directory {parent} does not exist")
+        if Path(ns.signing_state).is_dir():
+            raise ValueError(f"--signing-state {ns.signing_state}: is a directory")
+    if ns.log is not None:
+        parent = Path(ns.log).resolve().parent
+        if not parent.is_dir():
+            raise ValueError(f"--log {ns.log}: directory {parent} does not exist")
 
 
 async def _serve(cfg: VehicleConfig) -> None:
@@ -196,26 +300,33 @@ async def _serve(cfg: VehicleConfig) -> None:
 def main(argv: list[str] | None = None, prog: str = "python -m sim") -> int:
     """Entry point; returns the process exit code (0 clean stop or --help, 2 bad options/files)."""
     parser = build_parser(prog)
+    args = list(sys.argv[1:] if argv is None else argv)
     try:
-        ns = parser.parse_args(argv)
-    except SystemExit as exc:  # --help (0) or a usage error (2)
-        return int(exc.code or 0)
+        ns = parser.parse_args(_join_negative_values(args, parser))
+    except UsageError as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return 2
+    except SystemExit as exc:  # --help
+        return exc.code if isinstance(exc.code, int) else 0
     level = logging.WARNING - 10 * min(ns.verbose, 2)
     logging.basicConfig(level=level, stream=sys.stderr, format="%(asctime)s sim %(levelname)s %(message)s")
     try:
-        cfg = config_from_args(ns)
-        if cfg.signing_key is None and ns.require_signing:
+        if ns.signing_key is None and ns.require_signing:
             raise ValueError("--require-signing needs --signing-key")
+        if ns.signing_key is None and ns.signing_state is not None:
+            raise ValueError("--signing-state needs --signing-key")
+        cfg = config_from_args(ns)
+        _check_files(ns)
     except ValueError as exc:
-        print(f"sim: error: {exc}", file=sys.stderr)
+        print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
     try:
         asyncio.run(_serve(cfg))
-    except FenceError as exc:
-        print(f"sim: error: {exc}", file=sys.stderr)
+    except (FenceError, SigningStateError) as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:
-        print(f"sim: error: cannot open socket or log: {exc}", file=sys.stderr)
+        print(f"{prog}: error: cannot open socket or log: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         pass

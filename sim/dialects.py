@@ -13,6 +13,8 @@ from dataclasses import dataclass, field
 MAV_AUTOPILOT_ARDUPILOTMEGA = 3
 MAV_AUTOPILOT_PX4 = 12
 MAV_TYPE_QUADROTOR = 2
+MAV_RESULT_DENIED = 2
+MAV_RESULT_FAILED = 4
 
 # Behaviour kinds the vehicle implements.
 HOLD = "hold"          # hold the position captured at mode entry
@@ -72,6 +74,9 @@ class Dialect:
     default_out_port: int = 14550
     params_bytewise: bool = False  # PX4 puts ints bytewise in PARAM_VALUE.param_value
     armable: frozenset[str] = field(default_factory=frozenset)
+    fence_capacity: int = 70       # fence items accepted (ArduCopter 70, PX4 64: dataman's fence point limit)
+    streams_fence_status: bool = True   # PX4 does not send FENCE_STATUS at all
+    invalid_mode_result: int = MAV_RESULT_FAILED  # answer to an unknown mode number
 
     @property
     def is_px4(self) -> bool:
@@ -127,12 +132,14 @@ class Dialect:
 ARDUPILOT = Dialect(
     name="ardupilot", autopilot=MAV_AUTOPILOT_ARDUPILOTMEGA, boot_mode="STABILIZE", hold_mode="LOITER",
     guided_mode="GUIDED", land_mode="LAND", rtl_mode="RTL", mission_mode="AUTO", default_out_port=14550,
-    params_bytewise=False, armable=ARDUPILOT_ARMABLE,
+    params_bytewise=False, armable=ARDUPILOT_ARMABLE, fence_capacity=70, streams_fence_status=True,
+    invalid_mode_result=MAV_RESULT_FAILED,
 )
 PX4 = Dialect(
     name="px4", autopilot=MAV_AUTOPILOT_PX4, boot_mode="AUTO.LOITER", hold_mode="AUTO.LOITER",
     guided_mode="OFFBOARD", land_mode="AUTO.LAND", rtl_mode="AUTO.RTL", mission_mode="AUTO.MISSION",
-    default_out_port=14540, params_bytewise=True, armable=PX4_ARMABLE,
+    default_out_port=14540, params_bytewise=True, armable=PX4_ARMABLE, fence_capacity=64,
+    streams_fence_status=False, invalid_mode_result=MAV_RESULT_DENIED,
 )
 
 

@@ -3,6 +3,10 @@
 State is NED metres / metres per second relative to the EKF origin; the ground is the plane
 down = 0 (flat terrain at the origin's altitude). A command says what the controller is doing:
 hold/go to a position, track a velocity, land, or idle (motors off).
+
+`step(..., lag_s=...)` adds a first-order lag between the controller's desired horizontal
+velocity and the vehicle's: with it the position loop overshoots a stepping target and lags a
+moving one, as real multicopters do (0 = the ideal, overshoot-free controller).
 """
 
 from __future__ import annotations
@@ -74,10 +78,11 @@ class Velocity:
 
 @dataclass(frozen=True, slots=True)
 class Land:
-    """Hold the horizontal position (NED m) and descend at the land speed until touchdown."""
+    """Hold the horizontal position (NED m) and descend at the land speed (or speed_mps) until touchdown."""
 
     north_m: float
     east_m: float
+    speed_mps: float | None = None
 
 
 Command = Idle | GoTo | Velocity | Land
@@ -101,8 +106,11 @@ def _wrap_pi(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
-def step(s: PointMass, cmd: Command, limits: Limits, dt_s: float) -> PointMass:
-    """Advance the state by one fixed step of `dt_s` simulated seconds under command `cmd`."""
+def step(s: PointMass, cmd: Command, limits: Limits, dt_s: float, lag_s: float = 0.0) -> PointMass:
+    """Advance the state by one fixed step of `dt_s` simulated seconds under command `cmd`.
+
+    lag_s > 0 delays the horizontal velocity response (first order, time constant lag_s).
+    """
     yaw_target: float | None = None
     if isinstance(cmd, Idle):
         if s.on_ground:
@@ -136,7 +144,10 @@ def step(s: PointMass, cmd: Command, limits: Limits, dt_s: float) -> PointMass:
         dist_h = math.hypot(dn, de)
         sp = _approach_speed(dist_h, limits.max_accel_h_mps2, vmax_h)
         vn_des, ve_des = (sp * dn / dist_h, sp * de / dist_h) if dist_h > 1e-9 else (0.0, 0.0)
-        vd_des = min(limits.land_speed_mps, limits.max_descent_mps)
+        if cmd.speed_mps is not None and math.isfinite(cmd.speed_mps) and cmd.speed_mps > 0:
+            vd_des = cmd.speed_mps  # an explicit descent rate (land profile, pilot stick) is the caller's choice
+        else:
+            vd_des = min(limits.land_speed_mps, limits.max_descent_mps)
     else:  # pragma: no cover - the Command union is closed
         raise TypeError(f"unknown command {cmd!r}")
 
@@ -144,6 +155,10 @@ def step(s: PointMass, cmd: Command, limits: Limits, dt_s: float) -> PointMass:
         # Sitting on the ground, not asked to climb: no horizontal sliding.
         return PointMass(s.north_m, s.east_m, 0.0, 0.0, 0.0, 0.0, s.yaw_rad, True)
 
+    if lag_s > 0.0:
+        k = min(1.0, dt_s / lag_s)
+        vn_des = s.vn_mps + (vn_des - s.vn_mps) * k
+        ve_des = s.ve_mps + (ve_des - s.ve_mps) * k
     # Horizontal acceleration limit applies to the change of the velocity vector.
     dvn, dve = vn_des - s.vn_mps, ve_des - s.ve_mps
     dv = math.hypot(dvn, dve)

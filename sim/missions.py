@@ -22,6 +22,7 @@ MISSION_TYPES = (MAV_MISSION_TYPE_MISSION, MAV_MISSION_TYPE_FENCE, MAV_MISSION_T
 MAV_MISSION_ACCEPTED = 0
 MAV_MISSION_ERROR = 1
 MAV_MISSION_UNSUPPORTED = 3
+MAV_MISSION_NO_SPACE = 4
 MAV_MISSION_INVALID = 6  # MAV_MISSION_INVALID_PARAM1 (fence vertex count)
 MAV_MISSION_INVALID_SEQUENCE = 13
 MAV_MISSION_DENIED = 14
@@ -69,17 +70,27 @@ class _Upload:
 
 # A commit hook validates/applies a finished upload and returns a MAV_MISSION_RESULT.
 CommitHook = Callable[[int, list[MissionItem]], int]
+# Called when an upload is refused for size: (mission_type, count, capacity).
+NoSpaceHook = Callable[[int, int, int], None]
 
 
 class MissionServer:
-    """Stores the three lists and runs the transfers (one upload per mission type at a time)."""
+    """Stores the three lists and runs the transfers (one upload per mission type at a time).
+
+    capacity: the most items each mission type may hold (absent = unlimited); a MISSION_COUNT
+    above it is answered MISSION_ACK NO_SPACE at once (ArduPilot: 70 fence items, PX4: 64), and
+    on_no_space is told (ArduPilot follows with a STATUSTEXT).
+    """
 
     def __init__(self, mav: Any, send: Callable[[Any], None], *, allow_float_requests: bool,
-                 on_commit: CommitHook | None = None, timeout_s: float = 0.5, max_retries: int = 5):
+                 on_commit: CommitHook | None = None, timeout_s: float = 0.5, max_retries: int = 5,
+                 capacity: dict[int, int] | None = None, on_no_space: NoSpaceHook | None = None):
         self._mav = mav
         self._send = send
         self._allow_float = allow_float_requests
         self._on_commit = on_commit
+        self.capacity: dict[int, int] = dict(capacity or {})
+        self._on_no_space = on_no_space
         self.timeout_s = timeout_s
         self.max_retries = max_retries
         self.lists: dict[int, list[MissionItem]] = {t: [] for t in MISSION_TYPES}
@@ -135,6 +146,14 @@ class MissionServer:
             return
         count = int(msg.count)
         self._completed.pop(mission_type, None)
+        cap = self.capacity.get(mission_type)
+        if cap is not None and count > cap:
+            self._uploads.pop(mission_type, None)
+            log.info("upload of %d items (type %d) refused: capacity %d", count, mission_type, cap)
+            self._ack(peer, mission_type, MAV_MISSION_NO_SPACE)
+            if self._on_no_space is not None:
+                self._on_no_space(mission_type, count, cap)
+            return
         if count == 0:
             self._uploads.pop(mission_type, None)
             result = self._commit(mission_type, [])

@@ -1,7 +1,10 @@
 """Parameter store and the MAVLink parameter protocol encoding (ArduPilot casts ints, PX4 packs them bytewise).
 
 The store is ordered (param_index = insertion order); PARAM_VALUE encoding/decoding lives here so
-the vehicle only moves messages.
+the vehicle only moves messages. `ParamStore.check` validates a PARAM_SET: non-finite values,
+integers that do not fit the parameter's type and values outside the documented range
+(PARAM_RANGES, from the ArduCopter / PX4 parameter references) are refused, and the vehicle
+answers with the unchanged value. Boot-time overrides and `set` are not range-checked (test setup).
 """
 
 from __future__ import annotations
@@ -64,6 +67,31 @@ PX4_DEFAULTS: dict[str, tuple[float, int]] = {
 }
 
 
+# name: (min, max) in the parameter's own units, as documented by ArduCopter 4.5 / PX4 1.15.
+PARAM_RANGES: dict[str, tuple[float, float]] = {
+    # ArduPilot
+    "SYSID_THISMAV": (1, 255), "SYSID_MYGCS": (1, 255),
+    "WPNAV_SPEED": (20, 2000), "WPNAV_SPEED_UP": (10, 1000), "WPNAV_SPEED_DN": (10, 500),
+    "WPNAV_ACCEL": (50, 500), "WPNAV_RADIUS": (5, 1000), "LAND_SPEED": (30, 200), "RTL_ALT": (200, 300000),
+    "FENCE_ENABLE": (0, 3), "FENCE_ACTION": (0, 7), "FENCE_MARGIN": (1, 10), "FENCE_TYPE": (0, 15),
+    "GUID_TIMEOUT": (0.1, 5), "FS_GCS_ENABLE": (0, 7), "FS_GCS_TIMEOUT": (2, 120), "DISARM_DELAY": (0, 127),
+    "BATT_CAPACITY": (0, 1_000_000), "BATT_LOW_VOLT": (0, 100), "BATT_FS_LOW_ACT": (0, 7),
+    # PX4
+    "MAV_SYS_ID": (1, 255), "MIS_TAKEOFF_ALT": (0, 80), "MPC_XY_VEL_MAX": (0, 20), "MPC_XY_CRUISE": (3, 20),
+    "MPC_Z_VEL_MAX_UP": (0.5, 8), "MPC_Z_VEL_MAX_DN": (0.5, 4), "MPC_ACC_HOR": (2, 15),
+    "MPC_LAND_SPEED": (0.6, 4), "COM_OF_LOSS_T": (0, 60), "COM_OBL_RC_ACT": (0, 7), "COM_DL_LOSS_T": (5, 300),
+    "NAV_DLL_ACT": (0, 6), "COM_DISARM_LAND": (-1, 20), "COM_DISARM_PRFLT": (-1, 20), "GF_ACTION": (0, 5),
+    "RTL_RETURN_ALT": (0, 150), "NAV_ACC_RAD": (0.05, 200), "BAT_LOW_THR": (0.12, 0.5),
+    "COM_LOW_BAT_ACT": (0, 3),
+}
+# MAV_PARAM_TYPE -> (min, max) of the integer types.
+_INT_LIMITS: dict[int, tuple[int, int]] = {
+    1: (0, 2**8 - 1), 2: (-2**7, 2**7 - 1), 3: (0, 2**16 - 1), 4: (-2**15, 2**15 - 1),
+    5: (0, 2**32 - 1), 6: (-2**31, 2**31 - 1), 7: (0, 2**64 - 1), 8: (-2**63, 2**63 - 1),
+}
+_F32_MAX = 3.4028234663852886e38
+
+
 def _f32(x: float) -> float:
     return struct.unpack("<f", struct.pack("<f", x))[0]
 
@@ -121,6 +149,21 @@ class ParamStore:
             return p
         p.value = float(int(value)) if p.is_int else _f32(value)
         return p
+
+    def check(self, p: Param, value: float) -> str | None:
+        """Why a PARAM_SET of `value` for `p` is refused (None = accepted), as the autopilots validate."""
+        if not math.isfinite(value):
+            return "not a finite number"
+        if p.is_int:
+            lo, hi = _INT_LIMITS.get(p.type, _INT_LIMITS[6])
+            if not lo <= value <= hi:
+                return f"does not fit its integer type ({lo}..{hi})"
+        elif abs(value) > _F32_MAX:
+            return "does not fit a float"
+        rng = PARAM_RANGES.get(p.name)
+        if rng is not None and not rng[0] <= value <= rng[1]:
+            return f"out of range {rng[0]:g}..{rng[1]:g}"
+        return None
 
     def by_index(self, index: int) -> Param | None:
         if 0 <= index < len(self._names):

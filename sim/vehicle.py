@@ -15,6 +15,7 @@ import logging
 import math
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -25,12 +26,21 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from . import dynamics as dyn
 from .dialects import GUIDED, HOLD, LAND, MISSION, RTL, TAKEOFF, Dialect, get_dialect
 from .faults import Faults
+from .hardening import latlon_problem, position_problem, velocity_problem
 from .fences import (FENCE_COMMANDS, FenceError, FenceMonitor, Origin, Zone, load_fence_file,
                      rows_from_zones, zones_from_rows)
 from .log import TruthLog
+from .events import (MSG_ID_CURRENT_EVENT_SEQUENCE, MSG_ID_LINK_NODE_STATUS, MSG_ID_TIME_ESTIMATE_TO_TARGET, GcsPeers,
+                     Px4Extras, event_for_statustext, pack_current_mode, pack_link_node_status,
+                     pack_time_estimate_to_target)
+from .flight_profiles import ShapeInputs, Shaper, extra_defaults
+from .px4_failsafe import FailsafeInputs, Px4Failsafe
+from .tracking import Tracker, profile_for
 from .missions import (MAV_MISSION_ACCEPTED, MAV_MISSION_INVALID, MAV_MISSION_TYPE_FENCE,
                        MAV_MISSION_TYPE_MISSION, MissionItem, MissionServer)
 from .params import ARDUPILOT_DEFAULTS, PX4_DEFAULTS, ParamStore
+from .peers import MAX_PEERS, PeerTable
+from .signing import SigningGuard
 
 log = logging.getLogger(__name__)
 
@@ -93,7 +103,10 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 4.0,
     M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
     M.MAVLINK_MSG_ID_SYSTEM_TIME: 0.5,
+    M.MAVLINK_MSG_ID_EKF_STATUS_REPORT: 1.0,    # ArduPilot only (EXTENDED_STATUS group)
+    M.MAVLINK_MSG_ID_ESTIMATOR_STATUS: 0.5,     # PX4 only (its "normal" MAVLink mode rate)
 }
+NOT_STREAMED_BY = {"ardupilot": M.MAVLINK_MSG_ID_ESTIMATOR_STATUS, "px4": M.MAVLINK_MSG_ID_EKF_STATUS_REPORT}
 ON_REQUEST_ONLY = (M.MAVLINK_MSG_ID_AUTOPILOT_VERSION,)
 
 # REQUEST_DATA_STREAM groups (ArduPilot's SRx_* mapping, simplified).
@@ -101,7 +114,8 @@ DATA_STREAMS: dict[int, tuple[int, ...]] = {
     M.MAV_DATA_STREAM_RAW_SENSORS: (),
     M.MAV_DATA_STREAM_EXTENDED_STATUS: (M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_GPS_RAW_INT,
                                          M.MAVLINK_MSG_ID_FENCE_STATUS, M.MAVLINK_MSG_ID_MISSION_CURRENT,
-                                         M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED),
+                                         M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED,
+                                         M.MAVLINK_MSG_ID_EKF_STATUS_REPORT),
     M.MAV_DATA_STREAM_RC_CHANNELS: (),
     M.MAV_DATA_STREAM_POSITION: (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED),
     M.MAV_DATA_STREAM_EXTRA1: (M.MAVLINK_MSG_ID_ATTITUDE,),
@@ -117,6 +131,7 @@ TICK_WALL_S = 0.005
 MAX_WALL_RATE_HZ = 50.0      # no stream is sent faster than this in wall time, whatever the speedup
 PEER_TIMEOUT_WALL_S = 10.0
 SIGNING_EPOCH_S = 1420070400
+TRACK_MAX_SAMPLES = 36_000   # in-memory truth track: 1 h at LOG_RATE_HZ (the truth log keeps everything)
 DEFAULT_HOME = (47.3977, 8.5456, 488.0, 0.0)
 
 
@@ -156,10 +171,18 @@ class VehicleConfig:
     signing_key: bytes | None = None
     require_signing: bool = False
     seed: int = 0
+    ideal: bool = False                 # exact tracking, no EKF noise (sim/tracking.py)
+    fence_capacity: int | None = None   # fence items accepted; None = the dialect's (70 / 64)
     params: dict[str, float] = field(default_factory=dict, hash=False)
+    signing_state_path: str | None = None   # per-key signing timestamps survive a restart (sim/signing.py)
+    max_peers: int = MAX_PEERS              # answered non---out addresses at most (sim/peers.py)
+    track_max_samples: int = TRACK_MAX_SAMPLES  # in-memory truth track length (ring buffer)
 
     def __post_init__(self) -> None:
         get_dialect(self.dialect)
+        fc = self.fence_capacity
+        if fc is not None and (isinstance(fc, bool) or not isinstance(fc, int) or fc < 0):
+            raise ValueError(f"fence_capacity must be an int >= 0 or None, got {fc!r}")
         for name in ("sysid", "compid"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or not (1 <= v <= 255):
@@ -201,6 +224,12 @@ class VehicleConfig:
             object.__setattr__(self, "signing_key", bytes(self.signing_key))
         if self.require_signing and self.signing_key is None:
             raise ValueError("require_signing needs a signing_key")
+        if self.signing_state_path is not None and self.signing_key is None:
+            raise ValueError("signing_state_path needs a signing_key")
+        for name in ("max_peers", "track_max_samples"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < (0 if name == "max_peers" else 1):
+                raise ValueError(f"{name} must be a positive int, got {v!r}")
         for k, v in self.params.items():
             if not isinstance(k, str) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
                 raise ValueError(f"params: {k!r}={v!r} is not NAME=finite number")
@@ -291,6 +320,7 @@ class MockVehicle:
         self.origin = Origin(lat, lon, alt)
         self._home_yaw_rad = math.radians(hdg)
         defaults = dict(PX4_DEFAULTS if self.dialect.is_px4 else ARDUPILOT_DEFAULTS)
+        defaults.update(extra_defaults(self.dialect.name))  # takeoff/land/stick profiles (sim/flight_profiles.py)
         sys_param = "MAV_SYS_ID" if self.dialect.is_px4 else "SYSID_THISMAV"
         defaults[sys_param] = (config.sysid, defaults[sys_param][1])
         self.params = ParamStore(defaults, self.dialect.params_bytewise, config.params)
@@ -302,32 +332,44 @@ class MockVehicle:
             "rx_datagrams", "rx_bytes", "rx_messages", "rx_bad_crc", "rx_garbage_bytes", "rx_truncated",
             "rx_bad_length", "rx_bad_other", "rx_unknown", "rx_unsigned_rejected", "rx_not_for_us",
             "rx_handler_errors", "tx_messages", "tx_datagrams", "tx_errors", "dropped_by_loss",
-            "dropped_by_outage", "commands", "setpoints", "setpoints_rejected")}
+            "dropped_by_outage", "commands", "setpoints", "setpoints_rejected", "targets_implausible",
+            "params_refused")}
 
         # codecs: one encoder (owns seq and outgoing signing), one robust decoder
         self._sink = _Sink()
         self._mav = mavlink.MAVLink(self._sink, srcSystem=config.sysid, srcComponent=config.compid)
         self._rx = mavlink.MAVLink(None, srcSystem=config.sysid, srcComponent=config.compid)
         self._rx.robust_parsing = True
+        self._signer: SigningGuard | None = None
         if config.signing_key is not None:
-            now_ts = self._signing_now()
-            for codec in (self._mav, self._rx):
-                codec.signing.secret_key = config.signing_key
-                codec.signing.timestamp = now_ts
-                codec.signing.link_id = 0
-            self._mav.signing.sign_outgoing = True
+            # pymavlink's own check records a stream's timestamp before the signature is verified;
+            # the guard verifies first and persists the timestamps (sim/signing.py)
+            self._signer = SigningGuard(config.signing_key, config.signing_state_path)
+            self._signer.install(self._mav, sign_outgoing=True)
+            self._signer.install(self._rx)
             self._rx.signing.allow_unsigned_callback = self._allow_unsigned
 
         # fences and missions
         self.fence = FenceMonitor()
         self.missions = MissionServer(self._mav, self._send_msg, allow_float_requests=not self.dialect.is_px4,
-                                      on_commit=self._on_mission_commit)
+                                      on_commit=self._on_mission_commit, on_no_space=self._on_no_space,
+                                      capacity={MAV_MISSION_TYPE_FENCE: self.fence_capacity})
         if config.fences_path is not None:
             zones = load_fence_file(config.fences_path, self.origin)
             self._install_fence(zones, update_list=True)
 
         # simulation state (single writer: the simulation loop and the message handlers, one thread)
         self._limits = dyn.Limits()
+        # realism (issue 10): tracking error + EKF noise, ArduCopter profiles, PX4 failsafe and extras
+        self._tracker = Tracker(profile_for(self.dialect.name, config.ideal),
+                                np.random.default_rng([config.seed, 1]), PHYSICS_DT_S)
+        self._shaper = Shaper(self.dialect.name, self.params, self._tracker)
+        self._px4_fs = Px4Failsafe(set_mode=lambda m, r: self._set_mode(m, reason=r), disarm=self._disarm,
+                                   notify=lambda text: self._statustext(text, M.MAV_SEVERITY_CRITICAL))
+        self._gcs_peers = GcsPeers()
+        self._px4_extras = Px4Extras()
+        self._unsupported_ids = (frozenset() if self.dialect.streams_fence_status
+                                 else frozenset({M.MAVLINK_MSG_ID_FENCE_STATUS}))
         self._pm = dyn.PointMass(yaw_rad=self._home_yaw_rad)
         self._sim_time_s = 0.0
         self._armed = False
@@ -349,13 +391,17 @@ class MockVehicle:
         self._battery_low = False
         self._gcs_last_hb_s: float | None = None
         self._gcs_failsafe = False
-        self._glitch_reported = False
+        self._absurd_target_reported = False
+        self._param_refusals_reported: set[str] = set()
         self._snapshot = self._make_snapshot()
-        self._track: list[tuple[float, float, float, float]] = []
+        self._track: deque[tuple[float, float, float, float]] = deque(maxlen=config.track_max_samples)
         self._next_log_s = 0.0
 
         # streams: msg id -> interval (sim s) or None (off)
         self._intervals: dict[int, float | None] = {mid: 1.0 / hz for mid, hz in DEFAULT_RATES_HZ.items()}
+        self._intervals[NOT_STREAMED_BY[self.dialect.name]] = None
+        for mid in self._unsupported_ids:
+            self._intervals.pop(mid, None)
         self._next_due: dict[int, float] = {}
         self._last_sent_wall: dict[int, float] = {}
 
@@ -365,7 +411,7 @@ class MockVehicle:
         self._transport: asyncio.DatagramTransport | None = None
         self._task: asyncio.Task | None = None
         self._timers: set[asyncio.TimerHandle] = set()
-        self._peers: dict[Address, float] = {}
+        self._peers = PeerTable(config.max_peers, PEER_TIMEOUT_WALL_S)  # only senders of valid MAVLink
         self._peer_ids: dict[Address, tuple[int, int]] = {}
         self._t0_wall = 0.0
         self._log: TruthLog | None = None
@@ -420,6 +466,8 @@ class MockVehicle:
         self._timers.clear()
         if self._transport is not None:
             self._transport.close()
+        if self._signer is not None:
+            self._signer.close()
         if self._log is not None:
             self._log.write({"event": "stop", "t_s": self._sim_time_s, "breach_count": self.fence.breach_count})
             self._log.close()
@@ -453,7 +501,13 @@ class MockVehicle:
 
     @property
     def peers(self) -> list[Address]:
+        """Addresses answered besides the --out targets (senders of valid MAVLink, capped)."""
         return list(self._peers)
+
+    @property
+    def signing(self) -> SigningGuard | None:
+        """The signature checker (counts, streams), None without a signing key."""
+        return self._signer
 
     def set_faults(self, loss: float | None = None, latency_ms: float | None = None,
                    reject_arm: bool | None = None) -> None:
@@ -518,12 +572,13 @@ class MockVehicle:
                 targets.append(a)
         return targets
 
-    def _send_msg(self, msg: Any) -> None:
-        """Encode and send one message to every target (the --out targets and every live peer)."""
+    def _send_msg(self, msg: Any, only: Callable[[Address], bool] | None = None) -> None:
+        """Encode and send one message to every target (the --out targets and every live peer),
+        or to those for which only(addr) holds (PX4's STATUSTEXT goes to ground stations only)."""
         if self._transport is None or self._transport.is_closing():
             return
-        if self._mav.signing.sign_outgoing:
-            self._mav.signing.timestamp = max(self._mav.signing.timestamp, self._signing_now())
+        if self._signer is not None:
+            self._mav.signing.timestamp = self._signer.outgoing_timestamp(self._mav.signing.timestamp)
         self._mav.send(msg)
         data = self._sink.data
         self.counters["tx_messages"] += 1
@@ -532,6 +587,8 @@ class MockVehicle:
             return
         delay_s = self.faults.latency_ms / 1000.0
         for addr in self._targets():
+            if only is not None and not only(addr):
+                continue
             if self.faults.drop():
                 self.counters["dropped_by_loss"] += 1
                 continue
@@ -579,7 +636,6 @@ class MockVehicle:
     def _process_datagram(self, data: bytes, addr: Address) -> None:
         if self._closed:
             return
-        self._peers[addr] = time.monotonic()
         rx = self._rx
         rx.buf = bytearray()
         rx.buf_index = 0
@@ -624,7 +680,12 @@ class MockVehicle:
             self.counters["rx_bad_other"] += 1
             return
         self.counters["rx_messages"] += 1
-        self._peer_ids[addr] = src
+        if msg.get_msgId() == M.MAVLINK_MSG_ID_HEARTBEAT:
+            self._gcs_peers.note_heartbeat(addr, msg.type)  # which links hear PX4's STATUSTEXT
+        # a peer only after a valid message, capped; with --require-signing the codec has already
+        # dropped every protected message that is not validly signed (sim/peers.py)
+        if self._peers.heard(addr, time.monotonic()):
+            self._peer_ids[addr] = src
         self._handle(msg, src)
 
     # ---------------------------------------------------------------------------------------
@@ -662,10 +723,12 @@ class MockVehicle:
     def _physics_step(self) -> None:
         t = self._sim_time_s
         self._failsafes(t)
-        cmd = self._controller(t)
+        shape_in = ShapeInputs(t, self._mode, self._armed, self._pm, self._takeoff_alt_m is not None)
+        cmd = self._shaper.shape(shape_in, self._controller(t))  # as the real autopilot flies it
         limits = self._current_limits()
         was_on_ground = self._pm.on_ground
-        self._pm = dyn.step(self._pm, cmd, limits, PHYSICS_DT_S)
+        self._pm = dyn.step(self._pm, cmd, limits, PHYSICS_DT_S, self._tracker.lag_s)
+        self._tracker.advance()
         self._sim_time_s = t = round(t + PHYSICS_DT_S, 9)
         pm = self._pm
         if not pm.on_ground:
@@ -698,16 +761,22 @@ class MockVehicle:
     def _periodic(self) -> None:
         self._snapshot = self._make_snapshot()
         now_wall = time.monotonic()
-        for addr, seen in list(self._peers.items()):
-            if now_wall - seen > PEER_TIMEOUT_WALL_S:
-                del self._peers[addr]
-                self._peer_ids.pop(addr, None)
+        for addr in self._peers.expire(now_wall):
+            self._peer_ids.pop(addr, None)
+        if self._signer is not None:
+            self._signer.tick()
         self.missions.tick(now_wall)
         t = self._sim_time_s
-        if self.faults.gps_glitching(t) and not self._glitch_reported:
-            self._glitch_reported = True
-            self._statustext("GPS Glitch" if not self.dialect.is_px4 else "Preflight Fail: GPS position jump",
-                             M.MAV_SEVERITY_CRITICAL)
+        edge = self.faults.glitch_edge(t)
+        if edge is not None:  # ArduCopter events.cpp gpsglitch_check texts; PX4 reports the position jump
+            if self.dialect.is_px4:
+                text = "Preflight Fail: GPS position jump" if edge == "start" else None  # PX4: no "cleared" text
+            else:
+                text = "GPS Glitch or Compass error" if edge == "start" else "Glitch cleared"
+            if text is not None:
+                self._statustext(text, M.MAV_SEVERITY_CRITICAL)
+            if self._log is not None:
+                self._log.write({"event": "gps_glitch", "t_s": t, "state": edge})
         min_wall_gap = 1.0 / MAX_WALL_RATE_HZ
         for mid, interval in self._intervals.items():
             if interval is None:
@@ -718,6 +787,9 @@ class MockVehicle:
             self._next_due[mid] = max(due + interval, t) if due + interval > t - interval else t + interval
             self._last_sent_wall[mid] = now_wall
             self._send_message_id(mid)
+        if self.dialect.is_px4:  # ids 8, 380, 411, 436 that ardupilotmega does not know (sim/events.py)
+            for mid in self._px4_extras.due(t):
+                self._send_msg(self._px4_extra(mid))
 
     def _make_snapshot(self) -> VehicleState:
         pm = self._pm
@@ -835,7 +907,8 @@ class MockVehicle:
         log.info("mode %s -> %s%s", old, mode, f" ({reason})" if reason else "")
         if self._log is not None:
             self._log.write({"event": "mode", "t_s": self._sim_time_s, "from": old, "to": mode, "reason": reason})
-        self._send_heartbeat()  # reflect promptly (clients poll HEARTBEAT)
+        self._px4_fs.on_mode_change(mode, reason)
+        self._state_changed()
 
     def _takeoff_done(self) -> None:
         alt = self._takeoff_alt_m or 0.0
@@ -895,7 +968,7 @@ class MockVehicle:
                          M.MAV_SEVERITY_INFO)
         if self._log is not None:
             self._log.write({"event": "armed", "t_s": self._sim_time_s})
-        self._send_heartbeat()
+        self._state_changed()
         return MAV_RESULT_ACCEPTED
 
     def _disarm(self, reason: str = "", force: bool = True) -> int:
@@ -911,7 +984,7 @@ class MockVehicle:
         self._statustext("Disarming motors" if not self.dialect.is_px4 else "Disarmed", M.MAV_SEVERITY_INFO)
         if self._log is not None:
             self._log.write({"event": "disarmed", "t_s": self._sim_time_s, "reason": reason})
-        self._send_heartbeat()
+        self._state_changed()
         return MAV_RESULT_ACCEPTED
 
     def _rtl_command(self) -> dyn.Command:
@@ -1062,17 +1135,10 @@ class MockVehicle:
 
     # ---- failsafes ------------------------------------------------------------------------
     def _failsafes(self, t: float) -> None:
-        if self.dialect.is_px4 and self._mode == "OFFBOARD":
-            if t - self._last_setpoint_s > self.params.get("COM_OF_LOSS_T", 1.0):
-                act = int(self.params.get("COM_OBL_RC_ACT", 0))
-                self._statustext("Failsafe: offboard signal lost", M.MAV_SEVERITY_CRITICAL)
-                if act in (6, 7):
-                    self._set_mode("AUTO.LOITER", reason="offboard loss")
-                    self._disarm("offboard loss")
-                else:
-                    mode = {0: "POSCTL", 1: "ALTCTL", 2: "STABILIZED", 3: "AUTO.RTL", 4: "AUTO.LAND",
-                            5: "AUTO.LOITER"}.get(act, "AUTO.LOITER")
-                    self._set_mode(mode, reason="offboard loss")
+        if self.dialect.is_px4:  # offboard loss -> AUTO.RTL -> back to OFFBOARD (sim/px4_failsafe.py)
+            self._px4_fs.step(FailsafeInputs(t, self._mode, self._armed, self._pm.on_ground, self._last_setpoint_s,
+                                             self.params.get("COM_OF_LOSS_T", 1.0),
+                                             int(self.params.get("COM_OBL_RC_ACT", 0))))
         self._battery_failsafe()
         # GCS / companion link loss
         if self._gcs_last_hb_s is None or not self._armed or self._pm.on_ground:
@@ -1210,6 +1276,15 @@ class MockVehicle:
             log.debug("PARAM_SET of unknown parameter %s ignored", name)
             return
         value = self.params.decode_set(p, float(msg.param_value), int(msg.param_type))
+        why = self.params.check(p, value)
+        if why is not None:  # refused: answer with the unchanged value, as ArduPilot/PX4 do
+            self.counters["params_refused"] += 1
+            log.warning("PARAM_SET %s = %r refused: %s", name, value, why)
+            if name not in self._param_refusals_reported:  # once per parameter: no STATUSTEXT flood
+                self._param_refusals_reported.add(name)
+                self._statustext(f"{name}: value {why}"[:50], M.MAV_SEVERITY_WARNING)
+            self._send_param(p)
+            return
         self.params.set(name, value)
         if name in ("FENCE_ENABLE",) and self._log is not None:
             self._log.write({"event": "param", "t_s": self._sim_time_s, "name": name, "value": p.value})
@@ -1218,7 +1293,7 @@ class MockVehicle:
     # ---- modes --------------------------------------------------------------------------
     def _request_mode(self, mode: str | None) -> int:
         if mode is None:
-            return MAV_RESULT_DENIED
+            return self.dialect.invalid_mode_result  # ArduPilot FAILED, PX4 DENIED
         if mode == self._mode:
             return MAV_RESULT_ACCEPTED
         beh = self.dialect.behaviour(mode)
@@ -1283,6 +1358,10 @@ class MockVehicle:
             return
         lat, lon = msg.lat_int / 1e7, msg.lon_int / 1e7
         if mask & 7 == 0:
+            why = latlon_problem(lat, lon)
+            if why is not None:
+                self._refuse_target(why)
+                return
             n, e = self.origin.to_ne(lat, lon)
         else:
             n = e = 0.0
@@ -1292,9 +1371,15 @@ class MockVehicle:
                         yaw: float | None) -> None:
         use_pos = mask & 0b111 == 0
         use_vel = mask & 0b111000 == 0
-        if not (use_pos or use_vel) or not all(math.isfinite(v) for v in ((x, y, z) if use_pos else (vx, vy, vz))):
+        if not (use_pos or use_vel):
             self.counters["setpoints_rejected"] += 1
             return
+        why = position_problem(x, y, z) if use_pos else velocity_problem(vx, vy, vz)
+        if why is not None:
+            self._refuse_target(why)
+            return
+        if yaw is not None and not math.isfinite(yaw):
+            yaw = None
         t = self._sim_time_s
         if use_pos:
             tg = _Target("pos", x, y, z, vx, vy, vz, yaw, t, mask)
@@ -1388,7 +1473,7 @@ class MockVehicle:
             return MAV_RESULT_ACCEPTED
         if cmd == M.MAV_CMD_SET_MESSAGE_INTERVAL:
             mid = int(p1) if math.isfinite(p1) else -1
-            if mid not in self._generators or mid in ON_REQUEST_ONLY:
+            if mid not in self._generators or mid in ON_REQUEST_ONLY or mid in self._unsupported_ids:
                 return MAV_RESULT_DENIED
             if not math.isfinite(p2) or p2 == 0:
                 hz = DEFAULT_RATES_HZ.get(mid)
@@ -1409,7 +1494,7 @@ class MockVehicle:
             return MAV_RESULT_ACCEPTED
         if cmd == M.MAV_CMD_REQUEST_MESSAGE:
             mid = int(p1) if math.isfinite(p1) else -1
-            if mid not in self._generators:
+            if mid not in self._generators or mid in self._unsupported_ids:
                 return MAV_RESULT_DENIED
             follow_up.append(lambda: self._send_message_id(mid))
             return MAV_RESULT_ACCEPTED
@@ -1434,6 +1519,9 @@ class MockVehicle:
                 return MAV_RESULT_DENIED
             if alt <= 0:
                 return MAV_RESULT_DENIED
+            if position_problem(0.0, 0.0, -alt) is not None:
+                self._refuse_target("takeoff altitude out of range")
+                return MAV_RESULT_DENIED
             if self._mode != "AUTO.TAKEOFF":
                 self._set_mode("AUTO.TAKEOFF", reason="NAV_TAKEOFF")
             self._capture_hold()
@@ -1442,6 +1530,9 @@ class MockVehicle:
         # ArduPilot: param7 is the altitude above home; must be GUIDED and armed, and not already flying
         alt = p7 if math.isfinite(p7) else 0.0
         if self._mode != "GUIDED" or not self._armed:
+            return MAV_RESULT_FAILED
+        if position_problem(0.0, 0.0, -alt) is not None:
+            self._refuse_target("takeoff altitude out of range")
             return MAV_RESULT_FAILED
         if self._takeoff_alt_m is not None:
             self._takeoff_alt_m = max(alt, 0.5)
@@ -1462,6 +1553,10 @@ class MockVehicle:
         lat = (x / 1e7 if is_int else x)
         lon = (y / 1e7 if is_int else y)
         if math.isfinite(lat) and math.isfinite(lon) and not (lat == 0 and lon == 0):
+            why = latlon_problem(lat, lon)
+            if why is not None:
+                self._refuse_target(why)
+                return MAV_RESULT_DENIED
             n, e = self.origin.to_ne(lat, lon)
         else:
             n, e = pm.north_m, pm.east_m
@@ -1470,6 +1565,10 @@ class MockVehicle:
             d = -rel
         else:
             d = pm.down_m
+        why = position_problem(n, e, d) or (velocity_problem(speed, 0.0, 0.0) if math.isfinite(speed) else None)
+        if why is not None:
+            self._refuse_target(why)
+            return MAV_RESULT_DENIED
         if math.isfinite(speed) and speed > 0:
             self._speed_override_mps = float(speed)
         yaw = math.radians(yaw_deg) if math.isfinite(yaw_deg) else None
@@ -1486,9 +1585,53 @@ class MockVehicle:
         self._target = _Target("pos", n, e, d, yaw=yaw, t_s=self._sim_time_s)
         return MAV_RESULT_ACCEPTED
 
+    def _refuse_target(self, why: str) -> None:
+        """Count (and report once) a target that is never flown towards (sim/hardening.py)."""
+        self.counters["setpoints_rejected"] += 1
+        self.counters["targets_implausible"] += 1
+        log.info("target refused: %s", why)
+        if not self._absurd_target_reported:
+            self._absurd_target_reported = True
+            self._statustext(f"Target refused: {why}"[:50], M.MAV_SEVERITY_WARNING)
+
     def _statustext(self, text: str, severity: int) -> None:
+        """STATUSTEXT to every link (ArduPilot); PX4: to ground-station links only, plus an EVENT to all."""
         log.info("STATUSTEXT %s", text)
-        self._send_msg(self._mav.statustext_encode(severity, text.encode("ascii", "replace")[:50]))
+        msg = self._mav.statustext_encode(severity, text.encode("ascii", "replace")[:50])
+        if not self.dialect.is_px4:
+            self._send_msg(msg)
+            return
+        self._send_msg(msg, only=self._gcs_peers.is_gcs)
+        spec = event_for_statustext(text)
+        if spec is not None:
+            args = (self.dialect.custom_mode(self._mode),) if spec.args_format else ()
+            self._send_msg(self._px4_extras.event(spec, self._boot_ms(), args))
+
+    def _px4_extra(self, mid: int) -> Any:
+        """One of PX4's extra onboard-link messages (sim/events.py), hand-packed."""
+        if mid == MSG_ID_LINK_NODE_STATUS:
+            return pack_link_node_status(int(self._sim_time_s * 1e6), self.counters["tx_messages"],
+                                         self.counters["rx_messages"])
+        if mid == MSG_ID_TIME_ESTIMATE_TO_TARGET:
+            return pack_time_estimate_to_target()
+        if mid == MSG_ID_CURRENT_EVENT_SEQUENCE:
+            return self._px4_extras.current_event_sequence()
+        cm = self.dialect.custom_mode(self._mode)
+        return pack_current_mode(cm, cm)
+
+    def _on_no_space(self, mission_type: int, count: int, capacity: int) -> None:
+        """An upload larger than the vehicle holds: ArduPilot says so (MissionItemProtocol.cpp), PX4 does not."""
+        if self._log is not None:
+            self._log.write({"event": "upload_no_space", "t_s": self._sim_time_s, "mission_type": mission_type,
+                             "count": count, "capacity": capacity})
+        if not self.dialect.is_px4:
+            self._statustext(f"Only {capacity} items are supported", M.MAV_SEVERITY_WARNING)
+
+    @property
+    def fence_capacity(self) -> int:
+        """Fence items an upload may hold (VehicleConfig.fence_capacity, else the dialect's 70 / 64)."""
+        cap = self.config.fence_capacity
+        return self.dialect.fence_capacity if cap is None else cap
 
     _handlers: dict[str, Callable[["MockVehicle", Any, tuple[int, int]], None]] = {
         "HEARTBEAT": _on_heartbeat,
@@ -1508,23 +1651,30 @@ class MockVehicle:
     # ---------------------------------------------------------------------------------------
     # outgoing telemetry
 
-    def _send_heartbeat(self) -> None:
-        """Immediate HEARTBEAT on a state change (the snapshot is refreshed first, so it is never behind)."""
+    def _state_changed(self) -> None:
+        """Arm/disarm/mode change: refresh the snapshot. Clients see it in the next 1 Hz HEARTBEAT, as on
+        ArduCopter and PX4 (neither pushes an extra HEARTBEAT on a change)."""
         self._snapshot = self._make_snapshot()
-        self._send_message_id(M.MAVLINK_MSG_ID_HEARTBEAT)
 
     def _send_message_id(self, mid: int) -> None:
         gen = self._generators.get(mid)
-        if gen is not None:
+        if gen is not None and mid not in self._unsupported_ids:
             self._send_msg(gen(self))
 
     def _reported_ne(self) -> tuple[float, float]:
+        """Reported horizontal position: truth + GPS glitch offset + EKF noise (sim/tracking.py)."""
         dn, de = self.faults.gps_offset_ne_m(self._sim_time_s)
-        return self._pm.north_m + dn, self._pm.east_m + de
+        en, ee, _ = self._tracker.ekf_ned_m
+        return self._pm.north_m + dn + en, self._pm.east_m + de + ee
+
+    def _reported_down(self) -> float:
+        """Reported down: truth + EKF noise (a fifth of it on the ground)."""
+        ed = self._tracker.ekf_ned_m[2]
+        return self._pm.down_m + (0.2 * ed if self._pm.on_ground else ed)
 
     def _reported_geo(self) -> tuple[float, float, float]:
         n, e = self._reported_ne()
-        lat, lon, alt = pymap3d.ned2geodetic(n, e, self._pm.down_m, self.origin.lat_deg, self.origin.lon_deg,
+        lat, lon, alt = pymap3d.ned2geodetic(n, e, self._reported_down(), self.origin.lat_deg, self.origin.lon_deg,
                                              self.origin.alt_m)
         return float(lat), float(lon), float(alt)
 
@@ -1563,11 +1713,23 @@ class MockVehicle:
     def _gen_gps_raw_int(self) -> Any:
         lat, lon, alt = self._reported_geo()
         pm = self._pm
-        glitch = self.faults.gps_glitching(self._sim_time_s)
+        fix = self.faults.gps_fix(self._sim_time_s)  # degraded during a GPS glitch
         vel = int(math.hypot(pm.vn_mps, pm.ve_mps) * 100)
         cog = int(math.degrees(math.atan2(pm.ve_mps, pm.vn_mps)) % 360 * 100) if vel > 10 else 65535
-        return self._mav.gps_raw_int_encode(int(self._sim_time_s * 1e6), 3, int(round(lat * 1e7)), int(round(lon * 1e7)),
-                                            int(alt * 1000), 350 if glitch else 80, 120, vel, cog, 6 if glitch else 14)
+        return self._mav.gps_raw_int_encode(int(self._sim_time_s * 1e6), fix.fix_type, int(round(lat * 1e7)),
+                                            int(round(lon * 1e7)), int(alt * 1000), fix.eph_cm, fix.epv_cm, vel, cog,
+                                            fix.satellites)
+
+    def _gen_ekf_status_report(self) -> Any:
+        h = self.faults.estimator_health(self._sim_time_s)
+        return self._mav.ekf_status_report_encode(h.ekf_flags, h.velocity_ratio, h.pos_horiz_ratio, h.pos_vert_ratio,
+                                                  h.mag_ratio, 0.0, 0.0)
+
+    def _gen_estimator_status(self) -> Any:
+        h = self.faults.estimator_health(self._sim_time_s)
+        return self._mav.estimator_status_encode(int(self._sim_time_s * 1e6), h.estimator_flags, h.velocity_ratio,
+                                                 h.pos_horiz_ratio, h.pos_vert_ratio, h.mag_ratio, 0.0, 0.0,
+                                                 h.pos_horiz_accuracy_m, h.pos_vert_accuracy_m)
 
     def _gen_global_position_int(self) -> Any:
         lat, lon, alt = self._reported_geo()
@@ -1575,12 +1737,13 @@ class MockVehicle:
         hdg = int(math.degrees(pm.yaw_rad) % 360 * 100)
         return self._mav.global_position_int_encode(
             self._boot_ms(), int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000)),
-            int(round(-pm.down_m * 1000)), int(pm.vn_mps * 100), int(pm.ve_mps * 100), int(pm.vd_mps * 100), hdg)
+            int(round(-self._reported_down() * 1000)), int(pm.vn_mps * 100), int(pm.ve_mps * 100), int(pm.vd_mps * 100), hdg)
 
     def _gen_local_position_ned(self) -> Any:
         n, e = self._reported_ne()
         pm = self._pm
-        return self._mav.local_position_ned_encode(self._boot_ms(), n, e, pm.down_m, pm.vn_mps, pm.ve_mps, pm.vd_mps)
+        return self._mav.local_position_ned_encode(self._boot_ms(), n, e, self._reported_down(), pm.vn_mps, pm.ve_mps,
+                                                   pm.vd_mps)
 
     def _gen_attitude(self) -> Any:
         pm = self._pm
@@ -1672,6 +1835,8 @@ class MockVehicle:
         M.MAVLINK_MSG_ID_MISSION_CURRENT: _gen_mission_current,
         M.MAVLINK_MSG_ID_SYSTEM_TIME: _gen_system_time,
         M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: _gen_autopilot_version,
+        M.MAVLINK_MSG_ID_EKF_STATUS_REPORT: _gen_ekf_status_report,
+        M.MAVLINK_MSG_ID_ESTIMATOR_STATUS: _gen_estimator_status,
     }
 
 

@@ -31,6 +31,8 @@ EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
 
 QUICK_RUNS = 3
+#: Most runs per row (every run is one queued task: a limit on the memory of the queue).
+MAX_RUNS = 100_000
 QUICK_ROWS = 2
 #: The inverse problem's settings (§VI): K runs per weight vector, I inner iterations.
 INVERSE_RUNS = 30
@@ -279,10 +281,18 @@ def experiment_command(
     try:
         if name not in EXPERIMENT_NAMES:
             raise BeelineError(f"unknown experiment {name!r}: choose one of {', '.join(EXPERIMENT_NAMES)}")
-        if runs is not None and runs < 1:
-            raise BeelineError(f"--runs must be >= 1, got {runs}")
+        if runs is not None and not 1 <= runs <= MAX_RUNS:
+            raise BeelineError(f"--runs must be from 1 to {MAX_RUNS}, got {runs}")
         if map_path is not None and not Path(map_path).is_file():
             raise BeelineError(f"--map {map_path}: no such file")
+        from companion.planning.offline import check_seed
+
+        check_seed(seed)
+        if map_path is not None:  # read before any worker starts: a bad or oversized map is one line
+            from companion.geo.formats import load_fences
+            from companion.planning.offline import check_zone_limit
+
+            check_zone_limit(load_fences(map_path), map_path)
         with make_executor(executor, workers, scheduler) as ex:
             setup = _Setup(ex.name, ex.workers, int(seed), Path(out), bool(quick))
             if name == "inverse":
@@ -293,7 +303,10 @@ def experiment_command(
         console.print("[yellow]interrupted:[/] pending runs cancelled; no output file was left half-written")
         return EXIT_INTERRUPTED
     except BeelineError as e:
-        console.print(f"[red]error:[/] {e}")
+        from rich.markup import escape
+
+        # one line whatever the terminal width; brackets in the message are text, not markup
+        console.print(f"[red]error:[/] {escape(' '.join(str(e).split()))}", soft_wrap=True)
         return EXIT_BAD_INPUT
     return EXIT_OK
 

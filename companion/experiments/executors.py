@@ -6,6 +6,9 @@ each item as it finishes, in any order (the runner puts results back in their (r
 Dask. Leaving the iterator early — an exception, Ctrl-C, ``close()`` of the generator — cancels
 every run not yet started. Executors are context managers; they own their workers.
 
+Pool workers die with their parent: a killed experiment (SIGKILL, OOM) cannot shut its pool
+down, so every worker binds itself to the parent process (:mod:`companion.procguard`).
+
 Dask is optional (``pip install -e '.[cluster]'``); it is imported only when asked for.
 """
 
@@ -21,11 +24,14 @@ import threading
 from typing import Any, Callable, Iterable, Iterator
 
 from companion.errors import BeelineError
+from companion.procguard import bind_to_parent, pdeathsig_safe
 
 log = logging.getLogger(__name__)
 
 EXECUTORS: tuple[str, ...] = ("inline", "process", "dask")
 DASK_INSTALL_HINT = "pip install -e '.[cluster]'"
+#: Most worker processes one executor starts (each is a Python interpreter with numpy).
+MAX_WORKERS = 256
 
 
 class ExecutorError(BeelineError):
@@ -60,9 +66,21 @@ def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+def _init_pool_worker(parent_pid: int, pdeathsig: bool) -> None:
+    """A pool worker: ignores SIGINT (see :func:`_ignore_sigint`) and dies with ``parent_pid``."""
+    _ignore_sigint()
+    bind_to_parent(parent_pid, pdeathsig=pdeathsig)
+
+
+def _noop() -> None:
+    return None
+
+
 class ProcessExecutor:
     """A local :class:`concurrent.futures.ProcessPoolExecutor` (spawned workers, which ignore
-    SIGINT; the parent handles Ctrl-C). ``workers`` defaults to all cores."""
+    SIGINT — the parent handles Ctrl-C — and die with the parent). ``workers`` defaults to all
+    cores. Every worker is spawned here, by the creating thread (so PR_SET_PDEATHSIG, which the
+    kernel ties to that thread, is used only from the main thread)."""
 
     name = "process"
 
@@ -71,8 +89,18 @@ class ProcessExecutor:
         if self.workers < 1:
             raise ExecutorError(f"--workers must be >= 1, got {workers}")
         self._pool = cf.ProcessPoolExecutor(
-            max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"), initializer=_ignore_sigint
+            max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"), initializer=_init_pool_worker,
+            initargs=(os.getpid(), pdeathsig_safe()),
         )
+        # one no-op per worker: each submit spawns a worker while none is idle, so all of them
+        # start now, from this thread, not later from whichever thread submits the runs
+        for fut in [self._pool.submit(_noop) for _ in range(self.workers)]:
+            fut.result()
+
+    @property
+    def pids(self) -> list[int]:
+        """The worker processes' ids (for tests and diagnostics)."""
+        return sorted(self._pool._processes or {})  # noqa: SLF001 - no public accessor
 
     def imap_unordered(self, fn: Callable, shared: Any, items: Iterable) -> Iterator:
         futures = [self._pool.submit(fn, shared, item) for item in items]
@@ -172,8 +200,8 @@ class DaskExecutor:
 
 def make_executor(kind: str = "process", workers: int | None = None, scheduler: str | None = None):
     """Create the executor named ``kind`` (inline | process | dask)."""
-    if workers is not None and workers < 1:
-        raise ExecutorError(f"--workers must be >= 1, got {workers}")
+    if workers is not None and not 1 <= workers <= MAX_WORKERS:
+        raise ExecutorError(f"--workers must be from 1 to {MAX_WORKERS}, got {workers}")
     if scheduler and kind != "dask":
         raise ExecutorError("--scheduler needs --executor dask")
     if kind == "inline":

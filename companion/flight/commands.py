@@ -21,7 +21,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 from companion.errors import BeelineError
 from companion.flight import transfer
-from companion.flight.errors import EXIT_BAD_INPUT, EXIT_INTERRUPTED, FlightError
+from companion.flight.errors import EXIT_BAD_INPUT, EXIT_INTERRUPTED, FenceError, FlightError
 from companion.flight.failsafes import FailsafeConfig
 from companion.flight.flightlog import FlightLog, plot_log
 from companion.flight.mission import MissionConfig, MissionResult, MissionRunner
@@ -57,6 +57,13 @@ class FlyOptions:
     sysid: int | None = None
     ready_timeout_s: float = 20.0
     upload_fences: bool = False
+    #: Fly even when the fence source holds no zone at all (a vehicle with an empty fence).
+    allow_no_fences: bool = False
+    #: The autopilot to fly (sysid, compid); None = the first autopilot heard, then only that one.
+    target_system: int | None = None
+    target_component: int | None = None
+    #: Where the signing timestamps are kept across restarts (replay protection); None = not kept.
+    signing_state: str | None = None
 
 
 def parse_pair(text: str | None, what: str) -> tuple[float, float] | None:
@@ -107,7 +114,7 @@ def _legs_from_items(items: list[transfer.MissionItem], vehicle: Vehicle) -> Leg
 
 
 async def _fences(opts: FlyOptions, vehicle: Vehicle, preloaded: FenceSet | None) -> FenceSet:
-    from companion.geo.formats import fence_items, fences_from_items, load_fences
+    from companion.geo.formats import fences_from_items, load_fences
 
     frame = vehicle.frame
     if preloaded is not None:
@@ -117,16 +124,32 @@ async def _fences(opts: FlyOptions, vehicle: Vehicle, preloaded: FenceSet | None
         fences = fences_from_items(
             [it.to_fence_item() for it in items], frame)
         log.info("fences downloaded from the vehicle: %d items, %d zones", len(items), len(fences.zones))
+        if not fences.zones and not opts.allow_no_fences:
+            raise FenceError("the vehicle holds no fence zones (0 items downloaded): refusing to fly with no no-fly "
+                             "zones; upload them first, give --fences FILE, or pass --allow-no-fences")
     elif opts.fences is not None:
         fences = load_fences(opts.fences, frame)
         if fences.frame is not None and fences.frame != frame:
             fences = fences.with_frame(frame)
     else:
         fences = FenceSet(frame=frame, source="none")
-    if opts.upload_fences and not opts.fences_from_vehicle and fences.zones:
-        items = [transfer.MissionItem.from_fence_item(i, fi) for i, fi in enumerate(fence_items(fences))]
-        await vehicle.upload(items, transfer.FENCE)
     return fences
+
+
+async def _upload_fences(opts: FlyOptions, vehicle: Vehicle, fences: FenceSet, legs: np.ndarray,
+                         flog: FlightLog) -> FenceSet:
+    """``--upload-fences``: give the vehicle the zones as its own fence (a backstop), fitted into its
+    capacity around the route when it refuses the full set; returns the zones to plan around (the
+    uploaded outlines, which may be larger than the raw zones, plus any zone left out)."""
+    if not (opts.upload_fences and not opts.fences_from_vehicle and fences.zones):
+        return fences
+    route = np.vstack([vehicle.position_ne()[None], np.asarray(legs, dtype=float).reshape(-1, 2)])
+    up = await transfer.upload_fences(vehicle.link, vehicle.target, fences, route, autopilot=vehicle.dialect.name,
+                                      statustext=vehicle.latest_statustext)
+    (log.warning if up.report is not None else log.info)("fences: %s", up.summary)
+    flog.write("event", event="fences_uploaded", summary=up.summary, zones_on_vehicle=len(up.fences.zones),
+               zones=len(fences.zones))
+    return up.planner_fences
 
 
 async def _legs(opts: FlyOptions, vehicle: Vehicle, fences: FenceSet) -> Legs:
@@ -152,12 +175,23 @@ async def _legs(opts: FlyOptions, vehicle: Vehicle, fences: FenceSet) -> Legs:
     raise BeelineError("no goal: give --goal LAT,LON, --goal-ne N,E, --mission FILE or --mission-from-vehicle")
 
 
-async def fly_async(opts: FlyOptions, fences: FenceSet | None = None, on_ready: Callable[[Vehicle], None] | None = None) -> MissionResult:
-    """Fly once; returns the result (``exit_code`` inside). Bad input raises BeelineError."""
+async def fly_async(opts: FlyOptions, fences: FenceSet | None = None, on_ready: Callable[[Vehicle], None] | None = None,
+                    running: dict | None = None) -> MissionResult:
+    """Fly once; returns the result (``exit_code`` inside). Bad input raises BeelineError.
+
+    ``running``: a dict that receives ``"runner"`` (the :class:`MissionRunner`) once the flight starts,
+    so a caller interrupted by Ctrl-C can still print the summary."""
     scale = opts.mission_cfg.time_scale
     link_cfg = LinkConfig(url=opts.connect, signing_key=opts.signing_key, source_system=opts.sysid,
+                          target_system=opts.target_system, target_component=opts.target_component,
+                          signing_state_path=opts.signing_state,
                           heartbeat_hz=min(1.0 * scale, 20.0))
     with FlightLog(opts.log_path) as flog:
+        def ended(err: FlightError) -> MissionResult:
+            r = MissionResult(reason=str(err), exit_code=err.exit_code, error=err)
+            flog.write("end", **r.summary(), exit_code=err.exit_code)
+            return r
+
         async with open_link(link_cfg) as link:
             # 1 s per attempt in vehicle time (a sped-up mock answers at once), 6 attempts in all
             vehicle = Vehicle(link, setpoint_frame=opts.setpoint_frame, command_timeout_s=max(1.0 / scale, 0.05),  # type: ignore[arg-type]
@@ -166,9 +200,7 @@ async def fly_async(opts: FlyOptions, fences: FenceSet | None = None, on_ready: 
                 try:
                     await vehicle.wait_ready(opts.ready_timeout_s, rate_hz=max(opts.mission_cfg.rate_hz, 10.0))
                 except FlightError as err:
-                    r = MissionResult(reason=str(err), exit_code=err.exit_code, error=err)
-                    flog.write("end", reached=False, reason=str(err), exit_code=err.exit_code)
-                    return r
+                    return ended(err)
                 flog.write("event", event="origin", source=vehicle.origin_source,
                            origin=[vehicle.frame.lat_deg, vehicle.frame.lon_deg, vehicle.frame.alt_m],
                            home=vehicle.state.home, ekf_origin=vehicle.state.ekf_origin,
@@ -176,11 +208,16 @@ async def fly_async(opts: FlyOptions, fences: FenceSet | None = None, on_ready: 
                 try:
                     fs = await _fences(opts, vehicle, fences)
                     legs, alts = await _legs(opts, vehicle, fs)
+                    fs = await _upload_fences(opts, vehicle, fs, legs, flog)
                 except FlightError as err:
-                    return MissionResult(reason=str(err), exit_code=err.exit_code, error=err)
+                    r = ended(err)
+                    r.origin_source, r.dialect = vehicle.origin_source, vehicle.dialect.name
+                    return r
                 if on_ready:
                     on_ready(vehicle)
                 runner = MissionRunner(vehicle, fs, legs, opts.mission_cfg, flog, leg_alts_m=alts)
+                if running is not None:
+                    running["runner"] = runner
                 return await runner.run()
             finally:
                 vehicle.close()
@@ -211,12 +248,13 @@ def print_summary(result: MissionResult, extra: dict | None = None, file=None) -
     console.print(t)
 
 
-def _run(coro_factory) -> tuple[int, MissionResult | None]:
+def _run(coro_factory, running: dict | None = None) -> tuple[int, MissionResult | None]:
     try:
         result = asyncio.run(coro_factory())
     except KeyboardInterrupt:
         print("interrupted: the vehicle was told to hold", file=sys.stderr)
-        return EXIT_INTERRUPTED, None
+        runner = (running or {}).get("runner")
+        return EXIT_INTERRUPTED, (runner.result if runner is not None else None)
     except (LinkError, BeelineError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         code = getattr(exc, "exit_code", EXIT_BAD_INPUT)
@@ -245,6 +283,7 @@ def fly_command(
     margin: float = 2.0,
     seed: int = 0,
     log: str | None = None,
+    overwrite_log: bool = False,
     signing_key: str | None = None,
     quiet: bool = False,
     rate: float = 10.0,
@@ -257,8 +296,21 @@ def fly_command(
     stuck_retries: int = 0,
     ready_timeout: float = 20.0,
     time_scale: float = 1.0,
+    allow_no_fences: bool = False,
+    target_system: int | None = None,
+    target_component: int | None = None,
+    signing_state: str | None = None,
 ) -> int:
-    """``beeline fly``: returns the exit code (0 = every leg reached)."""
+    """``beeline fly``: returns the exit code (0 = every leg reached).
+
+    Every input is checked before anything connects (companion/flight/fly_input.py): exit 2 and
+    one line naming the option. ``--log FILE`` never replaces an existing FILE unless
+    ``overwrite_log``."""
+    import os
+
+    from companion.flight import fly_input
+    from companion.flight.flightlog import check_log_path
+
     try:
         given = [x for x in (goal, goal_ne, mission) if x is not None] + ([1] if mission_from_vehicle else [])
         if len(given) > 1:
@@ -267,6 +319,14 @@ def fly_command(
             raise BeelineError("give --fences FILE or --fences-from-vehicle, not both")
         if setpoint_frame not in ("auto", "local", "global"):
             raise BeelineError(f"--setpoint-frame must be auto, local or global, got {setpoint_frame!r}")
+        fly_input.check_connect(connect)
+        fly_input.check_numbers(alt=alt, rate=rate, acceptance=acceptance, margin=margin,
+                                link_loss_timeout=link_loss_timeout, ready_timeout=ready_timeout,
+                                time_scale=time_scale, stuck_retries=stuck_retries, sysid=sysid, seed=seed)
+        fly_input.check_goal_latlon(parse_pair(goal, "--goal"))
+        fly_input.check_goal_ne(parse_pair(goal_ne, "--goal-ne"))
+        if log is not None:
+            check_log_path(log, overwrite=overwrite_log)
         pcfg = planner_config(profile, bees, iters, max_steps, region, weights, distance, margin, sensing=sensing)
         mcfg = MissionConfig(
             alt_m=alt, rate_hz=rate, acceptance_m=acceptance, then=then, planner=pcfg, seed=seed,  # type: ignore[arg-type]
@@ -279,13 +339,40 @@ def fly_command(
             mission_from_vehicle=mission_from_vehicle, mission_cfg=mcfg, log_path=log,
             signing_key=None if signing_key is None else signing_key_from_text(signing_key),
             setpoint_frame=setpoint_frame, sysid=sysid, upload_fences=upload_fences, ready_timeout_s=ready_timeout,
+            allow_no_fences=allow_no_fences, target_system=target_system, target_component=target_component,
+            signing_state=signing_state,
         )
-    except (BeelineError, ValueError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        for name, v in (("--target-system", target_system), ("--target-component", target_component)):
+            if v is not None and not 1 <= v <= 255:
+                raise BeelineError(f"{name} must be 1..255, got {v}")
+        if signing_state is not None:
+            if signing_key is None:
+                raise BeelineError("--signing-state needs --signing-key")
+            from companion.fileio import check_output_path
+
+            check_output_path(signing_state, "--signing-state")
+        fly_input.check_files(fences, mission)  # last: reading a file is the slowest check
+        if log is not None and overwrite_log and os.path.lexists(log):
+            os.unlink(log)  # asked for: the flight log opens (exclusively) right after this
+    except (BeelineError, ValueError, OSError) as exc:
+        print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    code, result = _run(lambda: fly_async(opts))
+    running: dict = {}
+    try:
+        code, result = _run(lambda: fly_async(opts, running=running), running)
+    except BaseExceptionGroup as group:  # a TaskGroup's failure: report its one error, not the group
+        from companion.unwrap import first_error
+
+        err = first_error(group)
+        if isinstance(err, KeyboardInterrupt):
+            print("interrupted: the vehicle was told to hold", file=sys.stderr)
+            return EXIT_INTERRUPTED
+        if not isinstance(err, (BeelineError, ValueError)):
+            raise err from group
+        print(f"error: {' '.join(str(err).split())}", file=sys.stderr)
+        return getattr(err, "exit_code", EXIT_BAD_INPUT)
     if result is not None:
-        if result.error is not None:
+        if result.error is not None and code != EXIT_INTERRUPTED:
             print(f"error: {result.reason}", file=sys.stderr)
         print_summary(result)
     return code

@@ -15,6 +15,7 @@ import concurrent.futures
 import contextlib
 import json
 import logging
+import math
 import sys
 import tempfile
 import threading
@@ -25,7 +26,7 @@ import numpy as np
 
 from companion.errors import BeelineError
 from companion.flight.commands import FlyOptions, fly_async, planner_config, print_summary
-from companion.flight.errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK
+from companion.flight.errors import EXIT_BAD_INPUT, EXIT_BREACH, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK
 from companion.flight.failsafes import FailsafeConfig
 from companion.flight.flightlog import plot_track, zones_json
 from companion.flight.mission import MissionConfig, MissionResult
@@ -54,9 +55,13 @@ class DemoResult:
 
     @property
     def exit_code(self) -> int:
+        """The flight's exit code; a breach the vehicle counted turns a "success" into EXIT_BREACH,
+        a flight that ended 0 without reaching the goal into EXIT_FAILED (never 0 unless :attr:`ok`)."""
         if self.ok:
             return EXIT_OK
-        return self.flight.exit_code if self.flight.exit_code not in (EXIT_OK,) else EXIT_FAILED
+        if self.flight.exit_code != EXIT_OK:
+            return self.flight.exit_code
+        return EXIT_BREACH if self.breaches > 0 else EXIT_FAILED
 
 
 @contextlib.asynccontextmanager
@@ -157,6 +162,10 @@ def _vehicle_fence_file(tmp: Path, fs: FenceSet, anchor: LocalFrame, scenario: d
     return p
 
 
+#: Public name: the soak and the fuzzer give ``python -m sim`` the same fence file as the demo.
+vehicle_fence_file = _vehicle_fence_file
+
+
 async def run_demo(map_path: str | Path = "geofences/map1.json", dialect: str = "ardupilot", speedup: float = 10.0,
                    out: str | Path | None = None, log_path: str | Path | None = None, status: bool = False,
                    seed: int = 0, alt_m: float = 10.0, mission_cfg: MissionConfig | None = None,
@@ -183,9 +192,10 @@ async def run_demo(map_path: str | Path = "geofences/map1.json", dialect: str = 
     with tempfile.TemporaryDirectory(prefix="beeline-demo-") as tmpd:
         tmp = Path(tmpd)
         vfences = _vehicle_fence_file(tmp, fs, anchor, scenario)
-        cfg = VehicleConfig(dialect=dialect, sysid=1, home=(home[0], home[1], home[2], 0.0), speedup=speedup,
-                            out=None, listen=("127.0.0.1", 0), fences_path=str(vfences),
-                            **(vehicle_overrides or {}))
+        # overrides replace the defaults (a test may move the vehicle's home or take its fences away)
+        cfg = VehicleConfig(**{"dialect": dialect, "sysid": 1, "home": (home[0], home[1], home[2], 0.0),
+                               "speedup": speedup, "out": None, "listen": ("127.0.0.1", 0),
+                               "fences_path": str(vfences), **(vehicle_overrides or {})})
         async with (vehicle_in_thread if vehicle_thread else vehicle_in_loop)(cfg) as (v, run_there):
             host, port = v.listen_address[:2]
             opts = FlyOptions(connect=f"udpout:{host}:{port}", goal=(float(glat[0]), float(glon[0])),
@@ -230,17 +240,178 @@ async def _beside(run_there, during, v) -> None:
         raise
 
 
-def demo_command(map: str = "geofences/map1.json", dialect: str = "ardupilot", speedup: float = 10.0,
-                 out: str | None = None, log: str | None = None, quiet: bool = False, seed: int = 0,
-                 alt: float = 10.0) -> int:
-    """``beeline demo [--map FILE] [--dialect ardupilot|px4] [--speedup X] [--out PNG] [--log JSONL]``."""
+#: ``--speedup`` accepted by the demo: the mock vehicle runs up to 1000, but above 100 the
+#: companion's wall-clock budget (PX4's 1 s offboard-loss timer = 10 ms) is below a scheduler tick.
+SPEEDUP_RANGE = (0.1, 100.0)
+#: ``--latency`` at most this (ms, each way): beyond it no command round trip fits a retry budget.
+MAX_LATENCY_MS = 10_000.0
+
+
+@dataclass(frozen=True, slots=True)
+class DemoFaults:
+    """The mock vehicle's fault options as ``beeline demo`` takes them (times in simulated s)."""
+
+    loss: float = 0.0
+    latency_ms: float = 0.0
+    outage: tuple[float, float] | None = None   # (start_s, duration_s)
+    gps_glitch_at_s: float | None = None
+
+    def vehicle_overrides(self) -> dict:
+        """The matching :class:`sim.VehicleConfig` fields (only those that are set)."""
+        out: dict = {}
+        if self.loss:
+            out["loss"] = self.loss
+        if self.latency_ms:
+            out["latency_ms"] = self.latency_ms
+        if self.outage is not None:
+            out["outage"] = self.outage
+        if self.gps_glitch_at_s is not None:
+            out["gps_glitch_at_s"] = self.gps_glitch_at_s
+        return out
+
+    def describe(self) -> str:
+        parts = []
+        if self.loss:
+            parts.append(f"loss {self.loss:.0%}")
+        if self.latency_ms:
+            parts.append(f"latency {self.latency_ms:g} ms")
+        if self.outage is not None:
+            parts.append(f"outage {self.outage[1]:g} s at t = {self.outage[0]:g} s")
+        if self.gps_glitch_at_s is not None:
+            parts.append(f"GPS glitch at t = {self.gps_glitch_at_s:g} s")
+        return ", ".join(parts) or "none"
+
+
+def _finite(text: str | float, what: str) -> float:
+    try:
+        x = float(text)
+    except (TypeError, ValueError):
+        raise BeelineError(f"{what}: not a number: {text!r}") from None
+    if not math.isfinite(x):
+        raise BeelineError(f"{what}: must be finite, got {text!r}")
+    return x
+
+
+def parse_faults(loss: str | float | None = None, latency: str | float | None = None, outage: str | None = None,
+                 gps_glitch: str | float | None = None) -> DemoFaults:
+    """Validate the demo's fault options; BeelineError names the option."""
+    lo = 0.0 if loss is None else _finite(loss, "--loss")
+    if not 0.0 <= lo <= 1.0:
+        raise BeelineError(f"--loss must be a probability in 0..1, got {loss!r}")
+    lat = 0.0 if latency is None else _finite(latency, "--latency")
+    if not 0.0 <= lat <= MAX_LATENCY_MS:
+        raise BeelineError(f"--latency must be 0..{MAX_LATENCY_MS:g} ms, got {latency!r}")
+    out = None
+    if outage is not None:
+        parts = str(outage).replace(":", ",").split(",")
+        if len(parts) != 2:
+            raise BeelineError(f"--outage: expected START,DURATION (simulated seconds), got {outage!r}")
+        start, dur = (_finite(p.strip(), "--outage") for p in parts)
+        if start < 0 or dur <= 0:
+            raise BeelineError(f"--outage needs START >= 0 and DURATION > 0 s, got {outage!r}")
+        out = (start, dur)
+    glitch = None
+    if gps_glitch is not None:
+        glitch = _finite(gps_glitch, "--gps-glitch")
+        if glitch < 0:
+            raise BeelineError(f"--gps-glitch must be a time >= 0 s, got {gps_glitch!r}")
+    return DemoFaults(lo, lat, out, glitch)
+
+
+def _writable_file(path: str | None, what: str) -> None:
+    """An output file's directory must exist (nothing is created, nothing written here)."""
+    if path is None:
+        return
+    p = Path(path)
+    if p.is_dir():
+        raise BeelineError(f"{what} {path}: is a directory")
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.is_dir():
+        raise BeelineError(f"{what} {path}: directory {parent} does not exist")
+
+
+def _seed(text: str | int) -> int:
+    try:
+        v = int(str(text).strip())
+    except ValueError:
+        raise BeelineError(f"--seed must be an integer >= 0, got {text!r}") from None
+    if v < 0 or v >= 2**63:
+        raise BeelineError(f"--seed must be an integer in 0..2^63-1, got {text!r}")
+    return v
+
+
+def validate_demo(map: str, dialect: str, speedup: str | float, out: str | None, log: str | None,
+                  seed: str | int, alt: str | float) -> tuple[float, int, float]:
+    """Every demo option checked before anything starts (SPEC §8: exit 2, one line); returns the
+    parsed (speedup, seed, alt_m). Nothing is written and no directory is created."""
     if dialect not in ("ardupilot", "px4"):
-        print(f"error: --dialect must be ardupilot or px4, got {dialect!r}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        raise BeelineError(f"--dialect must be ardupilot or px4, got {dialect!r}")
+    sp = _finite(speedup, "--speedup")
+    if not SPEEDUP_RANGE[0] <= sp <= SPEEDUP_RANGE[1]:
+        raise BeelineError(f"--speedup must be {SPEEDUP_RANGE[0]:g}..{SPEEDUP_RANGE[1]:g}, got {speedup!r}")
+    a = _finite(alt, "--alt")
+    if not 0.0 < a <= 1000.0:
+        raise BeelineError(f"--alt must be in (0, 1000] m, got {alt!r}")
+    sd = _seed(seed)
+    _writable_file(out, "--out")
+    _writable_file(log, "--log")
+    if not Path(map).is_file():
+        raise BeelineError(f"--map {map}: no such file")
+    try:
+        place_map(map)
+    except BeelineError as exc:
+        msg = str(exc) if str(map) in str(exc) else f"--map {map}: {exc}"
+        raise BeelineError(msg.splitlines()[0] if msg else f"--map {map}: not a map") from None
+    except (ValueError, OSError, KeyError, TypeError) as exc:  # e.g. a binary or truncated file
+        raise BeelineError(f"--map {map}: not a readable map ({type(exc).__name__}: {exc})") from None
+    return sp, sd, a
+
+
+def describe_events(events: list[dict], limit: int = 30) -> list[str]:
+    """One line per companion event (link lost/back, holds, re-engages, errors ...), for the summary."""
+    lines = []
+    for ev in events:
+        name = ev.get("event", "?")
+        rest = ", ".join(f"{k}={_short(v)}" for k, v in ev.items() if k != "event")
+        lines.append(f"{name}" + (f" ({rest})" if rest else ""))
+    if len(lines) > limit:
+        lines = lines[:limit - 1] + [f"... {len(lines) - limit + 1} more"]
+    return lines
+
+
+def _short(v) -> str:
+    if hasattr(v, "tolist"):  # numpy arrays and scalars
+        v = v.tolist()
+    if isinstance(v, float):
+        return f"{v:.2f}"
+    if isinstance(v, (list, tuple)) and v and all(isinstance(x, (int, float)) for x in v):
+        return "[" + ", ".join(f"{x:.1f}" if isinstance(x, float) else str(x) for x in v) + "]"
+    text = str(v)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def demo_command(map: str = "geofences/map1.json", dialect: str = "ardupilot", speedup: str | float = 10.0,
+                 out: str | None = None, log: str | None = None, quiet: bool = False, seed: str | int = 0,
+                 alt: str | float = 10.0, loss: str | float | None = None, latency: str | float | None = None,
+                 outage: str | None = None, gps_glitch: str | float | None = None) -> int:
+    """``beeline demo [--map FILE] [--dialect ardupilot|px4] [--speedup X] [--out PNG] [--log JSONL]
+    [--loss P] [--latency MS] [--outage START,DUR] [--gps-glitch T]``.
+
+    Every option is validated before the vehicle starts (exit 2, one line on stderr). The exit
+    code is the flight's; never 0 when the vehicle counted a breach."""
     if out is None:
         out = f"beeline-demo-{Path(map).stem}-{dialect}.png"
     try:
-        res = asyncio.run(run_demo(map, dialect, speedup, out, log, status=not quiet, seed=seed, alt_m=alt))
+        speedup, seed, alt = validate_demo(map, dialect, speedup, out, log, seed, alt)
+        faults = parse_faults(loss, latency, outage, gps_glitch)
+    except BeelineError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if not quiet and faults != DemoFaults():
+        print(f"mock vehicle faults: {faults.describe()}")
+    try:
+        res = asyncio.run(run_demo(map, dialect, speedup, out, log, status=not quiet, seed=seed, alt_m=alt,
+                                   vehicle_overrides=faults.vehicle_overrides()))
     except KeyboardInterrupt:
         return EXIT_INTERRUPTED
     except (BeelineError, ValueError, OSError) as exc:
@@ -248,5 +419,11 @@ def demo_command(map: str = "geofences/map1.json", dialect: str = "ardupilot", s
         return getattr(exc, "exit_code", EXIT_BAD_INPUT)
     if res.flight.error is not None:
         print(f"error: {res.flight.reason}", file=sys.stderr)
-    print_summary(res.flight, {"fence breaches (vehicle)": res.breaches, "picture": str(res.png)})
+    events = describe_events(res.flight.events)
+    if events:
+        print("what the companion did:")
+        for line in events:
+            print(f"  - {line}")
+    print_summary(res.flight, {"faults": faults.describe(), "fence breaches (vehicle)": res.breaches,
+                               "picture": str(res.png)})
     return res.exit_code

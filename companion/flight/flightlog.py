@@ -4,34 +4,86 @@ Events: ``start`` (origin, origin_source, setpoint frame, dialect, zones in the 
 margin, legs), ``cycle`` (one planning cycle: measured position, new target, goal, planning
 time, feasibility), ``event`` (failsafes, mode changes, phases), ``end`` (the summary).
 Positions are local ``[north_m, east_m]``; ``t_s`` is seconds since the start of the flight.
+
+Precision: geodetic values — any field whose name has a ``lat``/``lon`` part (``lat_deg``,
+``lon``, ``latlon`` …) or is ``origin``/``home``/``ekf_origin``/``rally`` (``[lat, lon, alt]``) —
+are written at full float precision (1e-7 degrees is 1 cm); every other number to 4 decimals
+(0.1 mm for metres, 0.1 ms for seconds).
+
+A log never destroys an existing file: :class:`FlightLog` creates its file exclusively and
+raises :class:`LogExistsError` when it is there (``beeline fly --overwrite-log`` replaces it).
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
+import re
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from companion.errors import BeelineError
 from companion.geo.fences import FenceSet
 
+#: Decimals of every non-geodetic number (metres, seconds, ...): 0.1 mm / 0.1 ms.
+DECIMALS = 4
+#: Fields holding ``[lat, lon, alt]`` lists; and any field with a ``lat``/``lon`` word.
+GEODETIC_FIELDS = frozenset({"origin", "home", "ekf_origin", "rally", "home_position", "origin_lla"})
+_GEODETIC_WORD = re.compile(r"(^|_)(lat|lon|ll|latlon|lat_lon|latitude|longitude)(_|$|deg|e7)")
 
-def _clean(v: Any) -> Any:
+
+class LogExistsError(BeelineError):
+    """The flight log's file exists already: a log is never overwritten unless asked."""
+
+    exit_code = 2
+
+
+class LogFileError(BeelineError):
+    """The flight log's file cannot be created (missing directory, no permission ...)."""
+
+    exit_code = 2
+
+
+def is_geodetic(key: str) -> bool:
+    """True for a field written at full precision (see the module docstring)."""
+    k = str(key).lower()
+    return k in GEODETIC_FIELDS or bool(_GEODETIC_WORD.search(k))
+
+
+def _clean(v: Any, full: bool = False) -> Any:
+    """JSON-ready ``v``: numpy → Python, non-finite → None, floats rounded to :data:`DECIMALS`
+    unless ``full`` (a geodetic field, and everything inside it)."""
     if isinstance(v, np.ndarray):
-        return _clean(v.tolist())
+        return _clean(v.tolist(), full)
     if isinstance(v, (np.floating, float)):
         f = float(v)
-        return round(f, 4) if math.isfinite(f) else None
+        if not math.isfinite(f):
+            return None
+        return f if full else round(f, DECIMALS)
+    if isinstance(v, (bool, np.bool_)):
+        return bool(v)
     if isinstance(v, np.integer):
         return int(v)
     if isinstance(v, dict):
-        return {k: _clean(x) for k, x in v.items()}
+        return {k: _clean(x, full or is_geodetic(k)) for k, x in v.items()}
     if isinstance(v, (list, tuple)):
-        return [_clean(x) for x in v]
+        return [_clean(x, full) for x in v]
     return v
+
+
+def check_log_path(path: str | os.PathLike, overwrite: bool = False, option: str = "--log") -> None:
+    """Before anything connects: the log's directory must exist and be writable, and an existing
+    file is refused unless ``overwrite``. Raises LogExistsError / ConfigError naming ``option``."""
+    from companion.fileio import check_output_path
+
+    check_output_path(path, option)
+    if not overwrite and os.path.lexists(path):
+        raise LogExistsError(f"{option} {path}: the file exists and a flight log is never overwritten; "
+                             "choose a new name, or give --overwrite-log to replace it")
 
 
 def zones_json(fences: FenceSet) -> list[dict]:
@@ -42,16 +94,27 @@ def zones_json(fences: FenceSet) -> list[dict]:
 
 
 class FlightLog:
-    """Append-only JSON-lines writer (no file when ``path`` is None; events are still kept in memory)."""
+    """Append-only JSON-lines writer (no file when ``path`` is None; events are still kept in memory).
 
-    def __init__(self, path: str | Path | None) -> None:
+    The file is created exclusively: an existing ``path`` raises :class:`LogExistsError` and is
+    left untouched, unless ``overwrite``; a file that cannot be created raises :class:`LogFileError`."""
+
+    def __init__(self, path: str | Path | None, overwrite: bool = False) -> None:
         self.path = None if path is None else Path(path)
-        self._f = None if self.path is None else open(self.path, "w", encoding="utf-8")
+        self._f = None
+        if self.path is not None:
+            try:
+                self._f = open(self.path, "w" if overwrite else "x", encoding="utf-8")
+            except FileExistsError:
+                raise LogExistsError(f"--log {self.path}: the file exists and a flight log is never overwritten; "
+                                     "choose a new name, or give --overwrite-log to replace it") from None
+            except OSError as exc:
+                raise LogFileError(f"--log {self.path}: cannot create the flight log ({exc.strerror or exc})") from None
         self._t0 = time.monotonic()
         self.records: list[dict] = []
 
     def write(self, kind: str, **fields: Any) -> None:
-        rec = {"kind": kind, "t_s": round(time.monotonic() - self._t0, 4), **_clean(fields)}
+        rec = {"kind": kind, "t_s": round(time.monotonic() - self._t0, DECIMALS), **_clean(fields)}
         self.records.append(rec)
         if self._f is not None:
             self._f.write(json.dumps(rec) + "\n")

@@ -12,7 +12,10 @@ the planner in **one spawned worker process** owned by the mission runner:
   :class:`~companion.planning.planner.Step` back through ``loop.run_in_executor``;
 - ``close`` shuts it down (also on Ctrl-C and on errors: the runner calls it in ``finally``); the
   worker ignores SIGINT, so a Ctrl-C on the terminal (sent to the whole process group) reaches
-  the companion, which holds the vehicle and then stops its worker — never the other way round.
+  the companion, which holds the vehicle and then stops its worker — never the other way round;
+- the worker dies with the companion: a companion killed outright (SIGKILL, OOM) cannot run
+  ``close``, so the worker binds itself to its parent (:func:`companion.procguard.bind_to_parent`:
+  PR_SET_PDEATHSIG on Linux, a parent-pid watchdog everywhere) and ends with it.
 
 With ``use_process=False`` (or when the process cannot be started: a sandbox without
 ``fork``/semaphores) the same steps run in a worker thread (``asyncio.to_thread``). Both ways
@@ -33,6 +36,7 @@ from concurrent.futures.process import BrokenProcessPool
 import numpy as np
 
 from companion.geo.obstacles import ObstacleSet
+from companion.procguard import bind_to_parent, pdeathsig_safe
 from companion.planning.config import PlannerConfig
 from companion.planning.planner import Bounds, Planner, Step
 
@@ -63,11 +67,14 @@ class _PlanState:
 _STATE: _PlanState | None = None
 
 
-def _init_worker(obstacles: ObstacleSet, config: PlannerConfig, bounds: Bounds | None, seed: int) -> None:
+def _init_worker(obstacles: ObstacleSet, config: PlannerConfig, bounds: Bounds | None, seed: int,
+                 parent_pid: int | None = None, pdeathsig: bool = False) -> None:
     global _STATE
     # The parent owns this process: a terminal Ctrl-C (SIGINT to the whole process group) is the
     # parent's to handle — it holds the vehicle, then shuts this worker down.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if parent_pid is not None:  # and a parent killed outright takes this worker with it
+        bind_to_parent(parent_pid, pdeathsig=pdeathsig)
     _STATE = _PlanState(obstacles, config, bounds, seed)
 
 
@@ -109,8 +116,10 @@ class PlannerWorker:
             return
         try:
             ctx = multiprocessing.get_context(self.start_method)
+            # the one worker is spawned by the submit below, from this thread
+            initargs = (*self._args, os.getpid(), pdeathsig_safe())
             self._pool = concurrent.futures.ProcessPoolExecutor(
-                max_workers=1, mp_context=ctx, initializer=_init_worker, initargs=self._args)
+                max_workers=1, mp_context=ctx, initializer=_init_worker, initargs=initargs)
             self._ready = self._pool.submit(_worker_pid)  # spawns the process now
         except (OSError, ValueError, NotImplementedError, ImportError) as exc:
             self._to_thread(f"cannot start a planner process ({type(exc).__name__}: {exc})")

@@ -6,6 +6,13 @@ for seq 0..n−1, then our MISSION_ACK. Upload: MISSION_COUNT → the vehicle re
 (MISSION_REQUEST_INT, or the deprecated MISSION_REQUEST which we answer the same way) → our
 MISSION_ITEM_INT → the vehicle's MISSION_ACK. A missing answer is re-asked up to ``retries``
 times, ``timeout_s`` apart (MAVSDK uses 0.5 s x 5; we default to 1 s x 5 for slow radios).
+
+A refused upload (any MISSION_ACK other than ACCEPTED) raises :class:`FenceUploadRefused` (fences,
+exit 10) or :class:`MissionUploadRefused`, with the result name, the item count and the vehicle's
+STATUSTEXT. Fence storage is small (real ArduCopter: 70 items, "Only 70 items are supported";
+PX4: 64, no text to GCS-less peers) and no parameter tells it (ArduPilot's FENCE_TOTAL is the
+stored count), so :func:`upload_fences` tries the full set and, on MAV_MISSION_NO_SPACE, fits
+the zones into the capacity (companion.geo.fence_fit) and retries once.
 """
 
 from __future__ import annotations
@@ -13,23 +20,82 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import re
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
-from companion.flight.errors import MissionTransferError
+from companion.flight.errors import FenceError, MissionTransferError
 from companion.mavlink.link import Link
 
 log = logging.getLogger(__name__)
 
 if TYPE_CHECKING:
+    import numpy as np
+
+    from companion.geo.fence_fit import FitConfig, FitReport
+    from companion.geo.fences import FenceSet
     from companion.geo.formats import FenceItem
 
 MISSION = mav2.MAV_MISSION_TYPE_MISSION
 FENCE = mav2.MAV_MISSION_TYPE_FENCE
 RALLY = mav2.MAV_MISSION_TYPE_RALLY
 _TYPE_NAMES = {MISSION: "mission", FENCE: "fence", RALLY: "rally"}
+
+#: Fence items each autopilot was seen to hold when its refusal gives no number (ArduCopter
+#: 4.7 SITL: 70; PX4: 64, dataman's fence point limit). Keyed by ``Dialect.name``.
+DEFAULT_FENCE_CAPACITY: dict[str, int] = {"ardupilot": 70, "px4": 64}
+_CAPACITY_RE = re.compile(r"only\s+(\d+)\s+(?:fence\s+)?(?:items|points)\s+(?:are\s+)?supported", re.IGNORECASE)
+#: How long a refusal waits for the STATUSTEXT that often follows the MISSION_ACK.
+STATUSTEXT_WAIT_S = 0.3
+
+
+def capacity_from_text(text: str) -> int | None:
+    """The item capacity an autopilot states in a refusal ("Only 70 items are supported"), or None."""
+    m = _CAPACITY_RE.search(text or "")
+    return int(m.group(1)) if m else None
+
+
+def default_fence_capacity(autopilot: str) -> int | None:
+    """The fence capacity to assume for ``autopilot`` (a ``Dialect.name``) when it does not say;
+    None for an unknown autopilot. No autopilot reports it up front: ArduPilot's FENCE_TOTAL is
+    the number of items stored, not the room, and PX4 has no parameter for it."""
+    return DEFAULT_FENCE_CAPACITY.get(autopilot)
+
+
+class _Refusal:
+    """What a refused upload carries: ``result`` (MAV_MISSION_RESULT), ``result_name``, ``count``
+    (items we tried), ``capacity`` (items the vehicle said it holds, None if it did not say) and
+    ``statustext`` (the vehicle's text, "" if none)."""
+
+    def _init(self, what: str, result: int, count: int, statustext: str, detail: str = "") -> str:
+        self.result = result
+        self.result_name = _ack_name(result)
+        self.count = count
+        self.statustext = statustext
+        self.capacity = capacity_from_text(statustext)
+        msg = f"{what} upload refused by the vehicle: {self.result_name} ({count} items"
+        msg += f"; it holds {self.capacity})" if self.capacity is not None else ")"
+        if statustext:
+            msg += f' — "{statustext}"'
+        return msg + (f"; {detail}" if detail else "")
+
+
+class FenceUploadRefused(_Refusal, FenceError):
+    """The vehicle answered a fence upload with a MAV_MISSION_RESULT other than ACCEPTED (exit 10)."""
+
+    def __init__(self, result: int, count: int, statustext: str = "", detail: str = "") -> None:
+        FenceError.__init__(self, self._init("fence", result, count, statustext, detail))
+
+
+class MissionUploadRefused(_Refusal, MissionTransferError):
+    """The vehicle answered a mission or rally upload with a result other than ACCEPTED."""
+
+    def __init__(self, what: str, result: int, count: int, statustext: str = "") -> None:
+        MissionTransferError.__init__(self, self._init(what, result, count, statustext))
 
 
 @dataclass(frozen=True, slots=True)
@@ -148,18 +214,58 @@ async def download(
     return items
 
 
+@contextlib.contextmanager
+def _statustexts(link: Link, target: tuple[int, int]):
+    """Collect (monotonic time, text) of the target system's STATUSTEXT while the block runs."""
+    got: list[tuple[float, str]] = []
+
+    def on(m) -> None:
+        if m.get_type() == "STATUSTEXT" and m.get_srcSystem() == target[0]:
+            text = m.text if isinstance(m.text, str) else bytes(m.text).decode("utf-8", "replace")
+            got.append((time.monotonic(), text.rstrip("\x00")))
+
+    remove = link.add_listener(on)
+    try:
+        yield got
+    finally:
+        remove()
+
+
+async def _reason(got: list[tuple[float, str]], statustext: Callable[[], str] | None) -> str:
+    """The vehicle's explanation of a refusal: a STATUSTEXT seen during the upload (waiting
+    ``STATUSTEXT_WAIT_S`` for one that follows the ACK), preferring one that states a capacity;
+    else what the caller's ``statustext()`` returns."""
+    if not got:
+        with contextlib.suppress(TimeoutError):
+            async with asyncio.timeout(STATUSTEXT_WAIT_S):
+                while not got:
+                    await asyncio.sleep(0.02)
+    texts = [t for _, t in got]
+    for t in reversed(texts):
+        if capacity_from_text(t) is not None:
+            return t
+    if texts:
+        return texts[-1]
+    return statustext() if statustext is not None else ""
+
+
 async def upload(
     link: Link, target: tuple[int, int], items: list[MissionItem], mission_type: int = MISSION,
-    timeout_s: float = 1.0, retries: int = 5,
+    timeout_s: float = 1.0, retries: int = 5, statustext: Callable[[], str] | None = None,
 ) -> None:
-    """Replace the vehicle's ``mission_type`` items with ``items`` (re-numbered 0..n−1)."""
+    """Replace the vehicle's ``mission_type`` items with ``items`` (re-numbered 0..n−1).
+
+    A MISSION_ACK other than ACCEPTED raises :class:`FenceUploadRefused` (fence uploads) or
+    :class:`MissionUploadRefused`, carrying the vehicle's STATUSTEXT from during the upload, or
+    ``statustext()`` (e.g. ``Vehicle.latest_statustext``) when none came."""
     what = _TYPE_NAMES.get(mission_type, str(mission_type))
     items = [
         MissionItem(**{**{k: getattr(it, k) for k in MissionItem.__slots__}, "seq": i, "mission_type": mission_type})
         for i, it in enumerate(items)
     ]
     count_msg = mav2.MAVLink_mission_count_message(target[0], target[1], len(items), mission_type)
-    with _queue(link, {"MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"}, target, mission_type) as q:
+    with _queue(link, {"MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"}, target, mission_type) as q, \
+            _statustexts(link, target) as texts:
         link.send(count_msg)
         last_sent: int | None = None
         misses = 0
@@ -180,13 +286,77 @@ async def upload(
                     log.info("uploaded %d %s items", len(items), what)
                     return
                 if m.type != mav2.MAV_MISSION_ACCEPTED:
-                    raise MissionTransferError(f"{what} upload refused by the vehicle: {_ack_name(m.type)}")
+                    reason = await _reason(texts, statustext)
+                    if mission_type == FENCE:
+                        raise FenceUploadRefused(m.type, len(items), reason)
+                    raise MissionUploadRefused(what, m.type, len(items), reason)
                 continue
             seq = m.seq
             if not 0 <= seq < len(items):
                 raise MissionTransferError(f"{what} upload: the vehicle asked for item {seq} of {len(items)}")
             link.send(items[seq].to_msg(target))
             last_sent = seq
+
+
+@dataclass(frozen=True)
+class FenceUpload:
+    """The outcome of :func:`upload_fences`. ``fences``: what the vehicle now holds.
+    ``planner_fences``: plan around these (the uploaded zones plus any left out), so the route
+    stays out of every zone and out of the vehicle's own, possibly larger, fence. ``report`` is
+    None when the whole set was accepted as it was; ``refusal`` is the first refusal then fitted."""
+
+    fences: "FenceSet"
+    planner_fences: "FenceSet"
+    report: "FitReport | None" = None
+    refusal: FenceUploadRefused | None = None
+
+    @property
+    def summary(self) -> str:
+        """One line for the log and the flight summary."""
+        if self.report is None:
+            return f"all {len(self.fences.zones)} zones uploaded"
+        return f"{self.report.summary()} (the vehicle refused {self.refusal.count} items)" if self.refusal else self.report.summary()
+
+
+async def upload_fences(
+    link: Link, target: tuple[int, int], fences: "FenceSet", route_ne: "np.ndarray", autopilot: str = "ardupilot",
+    fit: "FitConfig | None" = None, capacity: int | None = None, statustext: Callable[[], str] | None = None,
+    timeout_s: float = 1.0, retries: int = 5,
+) -> FenceUpload:
+    """Upload ``fences`` (in the vehicle's frame) as fence items; if the vehicle answers
+    MAV_MISSION_NO_SPACE, fit them into its capacity around ``route_ne`` (K, 2, local metres)
+    and upload once more. The capacity is the one the vehicle states in its STATUSTEXT, else
+    ``capacity``, else :func:`default_fence_capacity` of ``autopilot`` (a ``Dialect.name``).
+
+    Raises :class:`FenceUploadRefused` (exit 10) for any other refusal, when no capacity can be
+    known, or when the fitted set is refused too; ``FenceError`` when nothing can fit."""
+    from companion.geo.fence_fit import FenceFitError, fit_fences
+    from companion.geo.formats import fence_items
+
+    def as_items(fs: "FenceSet") -> list[MissionItem]:
+        return [MissionItem.from_fence_item(i, fi) for i, fi in enumerate(fence_items(fs))]
+
+    try:
+        await upload(link, target, as_items(fences), FENCE, timeout_s, retries, statustext)
+        return FenceUpload(fences, fences)
+    except FenceUploadRefused as e:
+        if e.result != mav2.MAV_MISSION_NO_SPACE:
+            raise
+        first = e
+    cap = first.capacity or capacity or default_fence_capacity(autopilot)
+    if cap is None or cap >= first.count:
+        raise first
+    try:
+        fitted = fit_fences(fences, cap, route_ne, fit)
+    except FenceFitError as e:
+        raise FenceError(f"{first}; {e}") from first
+    log.warning("the vehicle holds %d fence items, not %d: %s", cap, first.count, fitted.report.summary())
+    try:
+        await upload(link, target, as_items(fitted.fences), FENCE, timeout_s, retries, statustext)
+    except FenceUploadRefused as e:
+        raise FenceUploadRefused(e.result, e.count, e.statustext,
+                                 f"after fitting {first.count} items into {cap}: {fitted.report.summary()}") from first
+    return FenceUpload(fitted.fences, fitted.planner_fences, fitted.report, first)
 
 
 async def clear(link: Link, target: tuple[int, int], mission_type: int = MISSION, timeout_s: float = 1.0, retries: int = 5) -> None:

@@ -192,6 +192,11 @@ class Vehicle:
             log.info("vehicle: %s", text)
 
     def latest_statustext(self, since_monotonic: float = 0.0) -> str:
+        """The newest reason the vehicle gave since ``since_monotonic``: a STATUSTEXT or, from PX4 (which
+        sends STATUSTEXT only to ground stations), a decoded EVENT; "" if none."""
+        text = self.link.latest_text(since_monotonic, max_severity=mav2.MAV_SEVERITY_WARNING)
+        if text:
+            return text
         for t, _sev, text in reversed(self.state.statustexts):
             if t >= since_monotonic:
                 return text

@@ -14,6 +14,16 @@ Sensing = Literal["region", "known"]
 PROFILES: tuple[str, ...] = ("paper", "safe", "memory", "guided")
 SENSING: tuple[str, ...] = ("region", "known")
 
+#: Upper limits of the sizes (docs/usage.md "Limits"): they bound the memory of one step
+#: (N candidates × I iterations × visible obstacles) and of a whole path (M steps), so a typo
+#: such as ``--bees 99999999999`` is refused with its limit instead of allocating terabytes.
+MAX_BEES = 10_000
+MAX_ITERS = 10_000
+MAX_STEPS = 100_000
+#: Most zones (exclusion + inclusion) the planner takes: each step scans every obstacle, so more
+#: than this plans for minutes (measured: 100 000 rectangles ≈ 1 s per step).
+MAX_OBSTACLES = 10_000
+
 
 @dataclass(frozen=True, slots=True)
 class PlannerConfig:
@@ -37,6 +47,10 @@ class PlannerConfig:
                 of `memory`/`guided` use knowledge beyond the region, so `paper`/`safe` plan the
                 same either way.
     adaptive    weights set per step by rules (planning/adaptive.py; the paper's conclusion 4).
+    tracking_budget_m  room left for the vehicle's tracking error: candidate END points must be
+                outside the zones inflated by margin + budget (a step whose candidates all fail
+                that is re-planned without it), segments are still checked against the margin
+                (with the escape rule). The goal itself is exempt. 0 = off (the paper, offline).
     """
 
     bees: int = 40
@@ -50,14 +64,15 @@ class PlannerConfig:
     profile: Profile = "paper"
     sensing: Sensing = "region"
     adaptive: bool = False
+    tracking_budget_m: float = 0.0
 
     def __post_init__(self) -> None:
-        if not isinstance(self.bees, int) or self.bees < 2:
-            raise ConfigError(f"bees (N) must be an integer >= 2, got {self.bees!r}")
-        if not isinstance(self.iters, int) or self.iters < 0:
-            raise ConfigError(f"iters (I) must be an integer >= 0, got {self.iters!r}")
-        if not isinstance(self.max_steps, int) or self.max_steps < 1:
-            raise ConfigError(f"max_steps (M) must be an integer >= 1, got {self.max_steps!r}")
+        if isinstance(self.bees, bool) or not isinstance(self.bees, int) or not 2 <= self.bees <= MAX_BEES:
+            raise ConfigError(f"bees (N, --bees) must be an integer from 2 to {MAX_BEES}, got {self.bees!r}")
+        if isinstance(self.iters, bool) or not isinstance(self.iters, int) or not 0 <= self.iters <= MAX_ITERS:
+            raise ConfigError(f"iters (I, --iters) must be an integer from 0 to {MAX_ITERS}, got {self.iters!r}")
+        if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int) or not 1 <= self.max_steps <= MAX_STEPS:
+            raise ConfigError(f"max_steps (M, --max-steps) must be an integer from 1 to {MAX_STEPS}, got {self.max_steps!r}")
         if not (isinstance(self.region_m, (int, float)) and math.isfinite(self.region_m) and self.region_m > 0):
             raise ConfigError(f"region side must be a finite number > 0 m, got {self.region_m!r}")
         if self.limit is not None and (not isinstance(self.limit, int) or self.limit < 1):
@@ -78,6 +93,10 @@ class PlannerConfig:
             raise ConfigError(f"sensing must be one of {', '.join(SENSING)}, got {self.sensing!r}")
         if not isinstance(self.adaptive, bool):
             raise ConfigError(f"adaptive must be true or false, got {self.adaptive!r}")
+        b = self.tracking_budget_m
+        if isinstance(b, bool) or not (isinstance(b, (int, float)) and math.isfinite(b) and b >= 0):
+            raise ConfigError(f"tracking budget must be a finite number >= 0 m, got {b!r}")
+        object.__setattr__(self, "tracking_budget_m", float(b))
 
     @property
     def scout_limit(self) -> int:

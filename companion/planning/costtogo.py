@@ -18,12 +18,14 @@ import math
 
 import numpy as np
 
-from companion.geo.obstacles import ObstacleSet
+from dataclasses import replace
+
+from companion.geo.obstacles import ESCAPE_TOL_M, ObstacleSet
 from companion.planning.objective import f1_goal_distance
-from companion.planning.visibility import GoalGraph
+from companion.planning.visibility import GoalGraph, SegmentTester
 
 _CELLS = 10  # lattice cells per region side
-_UNREACHED = 1e6  # Φ offset for a point from which no known route reaches the goal
+UNREACHED = 1e6  # Φ offset for a point from which no known route reaches the goal
 
 
 class CostToGo:
@@ -50,10 +52,22 @@ class CostToGo:
         return self.graph is None
 
     def exact(self, x: np.ndarray) -> np.ndarray:
-        """Exact h at points (N, 2) (``inf`` where no known route exists)."""
+        """Exact h at points (N, 2) (``inf`` where no known route exists). A point inside the
+        margin sees no node by the plain segment test; its first leg is judged by the escape
+        rule instead (never nearer the raw zones than the point: the graph's segment test at
+        the point's own clearance), so a vehicle pushed into the margin keeps its cost-to-go."""
         if self.graph is None:
             return f1_goal_distance(x, self.goal)
-        return self.graph.cost(x)
+        h = self.graph.cost(x)
+        known = self.graph.tester.obstacles
+        bad = np.flatnonzero(~np.isfinite(h))
+        if len(bad) and known.margin_m > 0:
+            c = known.clearance(x[bad])
+            for i, ci in zip(bad, c):
+                if ESCAPE_TOL_M < ci < known.margin_m:
+                    tester = SegmentTester(replace(known, margin_m=float(ci) - ESCAPE_TOL_M))
+                    h[i] = self.graph.cost(x[i:i + 1], tester=tester)[0]
+        return h
 
     def prepare(self, box: np.ndarray, local: ObstacleSet | None = None, region_m: float | None = None) -> None:
         """Tabulate h on the lattice over ``box`` (xmin, ymin, xmax, ymax); ``local`` (the
@@ -124,7 +138,7 @@ class CostToGo:
             return f1_goal_distance(x, self.goal)
         if self._grid is None:
             h = self.graph.cost(x)
-            return np.where(np.isfinite(h), h, _UNREACHED + f1_goal_distance(x, self.goal))
+            return np.where(np.isfinite(h), h, UNREACHED + f1_goal_distance(x, self.goal))
         box, gx, gy, vals, subset, tester = self._grid
         nx, ny = len(gx) - 1, len(gy) - 1
         fx = np.clip((x[:, 0] - box[0]) * (nx / max(box[2] - box[0], 1e-12)), 0.0, nx)
@@ -143,7 +157,7 @@ class CostToGo:
             h[bad] = self.graph.cost(x[bad], subset, tester=tester)
             still = ~np.isfinite(h)
             if still.any():
-                h[still] = _UNREACHED + f1_goal_distance(x[still], self.goal)
+                h[still] = UNREACHED + f1_goal_distance(x[still], self.goal)
         return h
 
 

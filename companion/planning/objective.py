@@ -8,7 +8,7 @@ from typing import Callable
 
 import numpy as np
 
-from companion.geo.obstacles import ObstacleSet
+from companion.geo.obstacles import ESCAPE_GAIN_M, ObstacleSet
 
 _TINY = 1e-9
 
@@ -59,6 +59,9 @@ class StepProblem:
     goal_term: Callable[[np.ndarray], np.ndarray] | None = None
     segment_clear: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
     step_weight: float = 0.0
+    end_obstacles: ObstacleSet | None = None
+    escape: bool = False
+    escape_gain_m: float = ESCAPE_GAIN_M
 
     def evaluate(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Candidates (N, 2) -> (Φ (N,), violations (N,) int). Pure: no state, no randomness.
@@ -66,7 +69,12 @@ class StepProblem:
         ``goal_term`` (N, 2) -> (N,) replaces f1 (the `memory`/`guided` profiles), evaluated on
         the feasible candidates only (infeasible ones get f1: Deb's rules never compare their Φ),
         plus ``step_weight``·|x − x_k|; ``segment_clear(current, x)`` -> (N,) bool replaces the
-        segment check (a faster exact test; a blocked segment counts one violation more)."""
+        segment check (a faster exact test; a blocked segment counts one violation more).
+        ``end_obstacles`` (the zones inflated by margin + tracking budget, limited to the region):
+        a candidate end point must also keep that clearance where the free space allows it (one
+        violation more otherwise); Φ and the segments stay against ``obstacles``. ``escape``: the current position is inside the margin, segments
+        are judged by :meth:`ObstacleSet.steps_valid` (the escape rule) with ``escape_gain_m``
+        (``inf``: the end must leave the margin)."""
         if self.goal_term is not None or self.segment_clear is not None:
             return self._evaluate_extended(x)
         w1, w2, w3 = self.weights
@@ -79,8 +87,23 @@ class StepProblem:
         if w3 != 0.0:
             phi += w3 * f3_turn_angle(x, self.current, self.previous)
         if self.check_segments:
-            viol = obs.segment_violations(self.current, x)
+            viol = self._escape_violations(x, viol) if self.escape else obs.segment_violations(self.current, x)
+        if self.end_obstacles is not None:
+            viol = viol + self._budget_violations(x)
         return phi, viol
+
+    def _escape_violations(self, x: np.ndarray, point_viol: np.ndarray) -> np.ndarray:
+        """Violations from inside the margin: 0 for a valid escape step, else one more than the
+        end point's."""
+        ok = self.obstacles.steps_valid(self.current, x, self.escape_gain_m)
+        return np.where(ok, 0, point_viol + 1).astype(np.intp)
+
+    def _budget_violations(self, x: np.ndarray) -> np.ndarray:
+        """(N,) 1 where a candidate end point misses the tracking budget where it could keep it
+        (:meth:`ObstacleSet.clear_by` on the zones inflated by margin + budget)."""
+        e = self.end_obstacles
+        budget = e.margin_m - self.obstacles.margin_m
+        return (~e.clear_by(x, e.margin_m, budget)).astype(np.intp)
 
     def _evaluate_extended(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         w1, w2, w3 = self.weights
@@ -88,10 +111,14 @@ class StepProblem:
         need_d = w2 != 0.0 and obs.count > 0
         d, viol = obs.point_query(x, self.box, self.distance if need_d else None)
         if self.check_segments:
-            if self.segment_clear is not None:
+            if self.escape:
+                viol = self._escape_violations(x, viol)
+            elif self.segment_clear is not None:
                 viol = viol + ~self.segment_clear(self.current, x)
             else:
                 viol = obs.segment_violations(self.current, x)
+        if self.end_obstacles is not None:
+            viol = viol + self._budget_violations(x)
         if self.goal_term is None:
             phi = w1 * f1_goal_distance(x, self.goal)
         else:

@@ -14,7 +14,7 @@ import numpy as np
 from companion.errors import ConfigError, ScenarioError
 from companion.geo.fences import FenceSet
 from companion.geo.obstacles import ObstacleSet
-from companion.planning.config import PlannerConfig
+from companion.planning.config import MAX_OBSTACLES, PlannerConfig
 from companion.planning.planner import PlanResult, plan_path
 
 MISSION_SUFFIXES = (".plan", ".waypoints", ".txt", ".geojson", ".json")
@@ -58,6 +58,20 @@ def parse_weights(text: str) -> tuple[float, float, float]:
     return w  # type: ignore[return-value]
 
 
+def check_seed(seed: object, option: str = "--seed") -> int:
+    """A seed of ``numpy.random.default_rng``: an integer >= 0 (numpy refuses negative ones)."""
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ConfigError(f"{option} must be an integer >= 0, got {seed!r}")
+    return int(seed)
+
+
+def check_zone_limit(fences: FenceSet, source: str) -> None:
+    """Refuse a fence set with more zones than the planner takes (:data:`MAX_OBSTACLES`)."""
+    n = len(fences.zones)
+    if n > MAX_OBSTACLES:
+        raise ConfigError(f"{source}: {n} zones; the planner takes at most {MAX_OBSTACLES} (merge or crop the zones)")
+
+
 def parse_point(text: str, what: str, fences: FenceSet) -> np.ndarray:
     """``X,Y`` metres for a local scenario, ``LAT,LON`` for a geographic file; ``ne:``/``ll:`` force."""
     raw = text.strip()
@@ -85,7 +99,9 @@ def prepare(req: PlanRequest) -> tuple[FenceSet, ObstacleSet, np.ndarray, np.nda
     """Returns the fence set, the obstacles, the stops (K, 2) — start, intermediate waypoints,
     goal — and the config. A mission file without start/goal is flown from its first waypoint
     (or its home, the origin) through its waypoints in order."""
-    """Validate everything before any planning or writing (SPEC §8: nothing half-written)."""
+    """Validate everything before any planning or writing (SPEC §8: nothing half-written, no
+    directory created): options first, then the file, then the problem."""
+    from companion.fileio import check_output_path
     from companion.geo.formats import load_fences
 
     if req.out is not None and not req.out.lower().endswith(MISSION_SUFFIXES):
@@ -94,11 +110,16 @@ def prepare(req: PlanRequest) -> tuple[FenceSet, ObstacleSet, np.ndarray, np.nda
         raise ConfigError(f"--plot {req.plot}: use a .png file")
     if not (isinstance(req.alt, (int, float)) and math.isfinite(req.alt)):
         raise ConfigError(f"--alt must be finite, got {req.alt!r}")
-    fs = load_fences(req.fences)
+    check_seed(req.seed)
+    for option, path in (("--out", req.out), ("--plot", req.plot)):
+        if path is not None:
+            check_output_path(path, option)
     cfg = PlannerConfig(
         bees=req.bees, iters=req.iters, max_steps=req.max_steps, region_m=req.region, weights=parse_weights(req.weights),
         distance=req.distance, margin_m=req.margin, profile=req.profile, sensing=req.sensing,  # type: ignore[arg-type]
     )
+    fs = load_fences(req.fences)
+    check_zone_limit(fs, req.fences)
     start = parse_point(req.start, "start", fs) if req.start else fs.start_ne
     goal = parse_point(req.goal, "goal", fs) if req.goal else fs.goal_ne
     via = np.zeros((0, 2))

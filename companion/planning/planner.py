@@ -10,17 +10,23 @@ that remembers (planning/memory.py) or plans over the obstacles known so far
 (planning/costtogo.py); adaptive weights (planning/adaptive.py) are open to every profile.
 Those keep per-path state inside the :class:`Planner` (known obstacles, visited positions,
 progress), so one Planner serves one leg; it stays picklable.
+
+Every segment-checking profile judges a step by :meth:`ObstacleSet.steps_valid`: clear of the
+inflated zones, or — from a position inside the margin (a vehicle's tracking error) — a valid
+escape that only increases the clearance. ``tracking_budget_m`` keeps the targets that much
+inside the free space (candidate end points against margin + budget). See docs/algorithm.md.
 """
 
 from __future__ import annotations
 
+import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from companion.errors import ScenarioError
-from companion.geo.obstacles import ObstacleSet
+from companion.geo.obstacles import ESCAPE_GAIN_M, ObstacleSet
 from companion.planning.cabc import cabc_minimise
 from companion.planning.config import PlannerConfig
 from companion.planning.objective import StepProblem
@@ -85,6 +91,8 @@ class Planner:
         self.goal = np.asarray(goal_ne, dtype=float).reshape(2)
         self.config = config
         self.bounds = None if bounds is None else np.asarray(bounds, dtype=float)
+        budget = config.tracking_budget_m
+        self._budgeted = replace(obstacles, margin_m=obstacles.margin_m + budget) if budget > 0 else None
         self._ext = _Extended(self) if config.extended else None
 
     def cost_to_go(self, point_ne) -> float:
@@ -108,10 +116,44 @@ class Planner:
             box[2:] = np.minimum(box[2:], self.bounds[2:])
         return box
 
-    def _clear(self, obs: ObstacleSet, current: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    def _clear(self, obs: ObstacleSet, current: np.ndarray, pts: np.ndarray, escape: bool = False) -> np.ndarray:
         if self.config.checks_segments:
+            if escape:
+                return obs.steps_valid(current, pts)
             return obs.segment_violations(current, pts) == 0
         return obs.point_violations(pts) == 0
+
+    def escaping(self, obs: ObstacleSet, current: np.ndarray) -> bool:
+        """The step from ``current`` (2,) needs the escape rule: segments are checked and the
+        position is inside the margin (outside every raw zone). One point: cheap."""
+        return self.config.checks_segments and obs.margin_m > 0 and bool(obs.in_margin(current[None])[0])
+
+    def end_obstacles(self, box: np.ndarray) -> ObstacleSet | None:
+        """The zones inflated by margin + tracking budget seen from region ``box`` (None: no budget)."""
+        return None if self._budgeted is None else self._budgeted.visible(box)
+
+    def search(self, problem: StepProblem, box: np.ndarray, rng: np.random.Generator):
+        """cABC over the region, relaxing only when nothing feasible is found: first the tracking
+        budget (a passage narrower than 2·(margin + budget) stays passable), then — escaping
+        from the margin — the demand that the end leave the margin (an end that only gains
+        ``ESCAPE_GAIN_M`` of clearance). A plain step from outside the margin with no budget is
+        one run, exactly as before. Returns the result and the reason to report ("" if none)."""
+        cfg = self.config
+        first = replace(problem, escape_gain_m=math.inf) if problem.escape else problem
+        passes = [(first, "")]
+        if first.end_obstacles is not None:
+            passes.append((replace(first, end_obstacles=None), "tracking budget relaxed"))
+        if first.escape:
+            last, why = passes[-1]
+            passes.append((replace(last, escape_gain_m=ESCAPE_GAIN_M), why))
+        for prob, note in passes:
+            res = cabc_minimise(prob.evaluate, box[:2], box[2:], cfg.bees, cfg.iters, rng, cfg.scout_limit)
+            if res.feasible_found:
+                break
+        if res.feasible_found and prob.escape:
+            what = "escape from the margin" if math.isinf(prob.escape_gain_m) else "escape from the margin (still inside it)"
+            note = f"{note}; {what}" if note else what
+        return res, note
 
     def step(self, current_ne, previous_ne=None, rng: np.random.Generator | None = None) -> Step:
         """One region-limited cABC step from ``current_ne`` (2,); ``previous_ne`` feeds f3."""
@@ -125,15 +167,17 @@ class Planner:
         previous = None if previous_ne is None else np.asarray(previous_ne, dtype=float).reshape(2)
         box = self.region(current)
         obs = self.obstacles.visible(box)
+        escape = self.escaping(obs, current)
         goal_in = bool(box[0] <= self.goal[0] <= box[2] and box[1] <= self.goal[1] <= box[3])
-        if goal_in and self._clear(obs, current, self.goal[None])[0]:
+        if goal_in and self._clear(obs, current, self.goal[None], escape)[0]:
             return Step(self.goal.copy(), True, True, 0.0, 0, obs.count, time.perf_counter() - t0, "goal in region")
-        problem = StepProblem(current, previous, self.goal, box, obs, cfg.weights, cfg.distance, cfg.checks_segments)
-        res = cabc_minimise(problem.evaluate, box[:2], box[2:], cfg.bees, cfg.iters, rng, cfg.scout_limit)
+        problem = StepProblem(current, previous, self.goal, box, obs, cfg.weights, cfg.distance, cfg.checks_segments,
+                              end_obstacles=self.end_obstacles(box), escape=escape)
+        res, note = self.search(problem, box, rng)
         dt = time.perf_counter() - t0
         if not res.feasible_found:
             return Step(current.copy(), False, False, float("nan"), res.evaluations, obs.count, dt, "no feasible candidate in the region")
-        return Step(res.x, False, True, res.phi, res.evaluations, obs.count, dt)
+        return Step(res.x, False, True, res.phi, res.evaluations, obs.count, dt, note)
 
 
 STEP_WEIGHT = 0.9  # `guided`: Φ's goal term is h(x) + 0.9·|x − x_k| (see docs/algorithm.md)
@@ -167,6 +211,7 @@ class _Extended:
 
     def step(self, current_ne, previous_ne, rng: np.random.Generator) -> Step:
         from companion.planning.adaptive import adapt, stalled_steps
+        from companion.planning.costtogo import UNREACHED
 
         p = self.planner
         t0 = time.perf_counter()
@@ -175,17 +220,25 @@ class _Extended:
         previous = None if previous_ne is None else np.asarray(previous_ne, dtype=float).reshape(2)
         box = p.region(current)
         obs = p.obstacles.visible(box)
+        escape = p.escaping(obs, current)
         if self.known.sense(box) and self.cost is not None:
             self.cost.update(self.known.set)
             self.history.clear()  # h changed: progress is measured afresh
         goal_in = bool(box[0] <= p.goal[0] <= box[2] and box[1] <= p.goal[1] <= box[3])
         if goal_in:
-            ok = self.tester.clear(current, p.goal[None])[0] if cfg.checks_segments else obs.point_violations(p.goal[None])[0] == 0
+            if not cfg.checks_segments:
+                ok = obs.point_violations(p.goal[None])[0] == 0
+            elif escape:
+                ok = obs.steps_valid(current, p.goal[None])[0]
+            else:
+                ok = self.tester.clear(current, p.goal[None])[0]
             if ok:
                 return Step(p.goal.copy(), True, True, 0.0, 0, obs.count, time.perf_counter() - t0, "goal in region")
         if self.cost is not None:
             self.cost.prepare(box, obs, cfg.region_m)
         here = float(self.goal_term(current[None])[0])
+        if escape and self.cost is not None and not here < UNREACHED:  # no route seen from the margin
+            here = float(self.cost.exact(current[None])[0])
         self.history.append(here)
         h_here = here if self.cost is not None else float("nan")
         weights = cfg.weights
@@ -200,15 +253,16 @@ class _Extended:
             goal_term=self.goal_term if extended else None,
             segment_clear=self._tester_cls(obs).clear if cfg.checks_segments else None,
             step_weight=STEP_WEIGHT if cfg.profile == "guided" else 0.0,
+            end_obstacles=p.end_obstacles(box), escape=escape,
         )
-        res = cabc_minimise(problem.evaluate, box[:2], box[2:], cfg.bees, cfg.iters, rng, cfg.scout_limit)
+        res, note = p.search(problem, box, rng)
         dt = time.perf_counter() - t0
         if not res.feasible_found:
             return Step(current.copy(), False, False, float("nan"), res.evaluations, obs.count, dt,
                         "no feasible candidate in the region", h_here)
         if self.memory is not None:
             self.memory.visit(current)
-        return Step(res.x, False, True, res.phi, res.evaluations, obs.count, time.perf_counter() - t0, "", h_here)
+        return Step(res.x, False, True, res.phi, res.evaluations, obs.count, time.perf_counter() - t0, note, h_here)
 
 
 def check_scenario(obstacles: ObstacleSet, start, goal, bounds: Bounds | None = None) -> None:

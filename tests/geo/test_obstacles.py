@@ -5,11 +5,13 @@ on a rounding choice (strict vs closed), not on the algorithm."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 import shapely
+import shapely.ops
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
@@ -259,3 +261,210 @@ def test_segments_leave_inclusion_zone_match_shapely(poly, a, b, m):
             continue  # grazing the border: a rounding matter, not the algorithm's
         expect = not (g.contains(seg) and d >= m)
         assert bool(got[i]) == expect, (i, a[i], b[i])
+
+
+# ---- signed clearance and the escape rule (issue 10, item 3) ---------------------------------
+def _as_inclusion(z: Zone) -> Zone:
+    return dataclasses.replace(z, role="inclusion")
+
+
+inclusions = st.one_of(rects(), rotated_rects(), star_polygons(), circles()).map(_as_inclusion)
+
+
+def true_clearance(zs, incl, p: np.ndarray) -> np.ndarray:
+    """Signed clearance by shapely (analytic circles): min over raw zones and the area's border."""
+    c = np.full(len(p), np.inf)
+    for z in zs:
+        c = np.minimum(c, signed_gap(z, p))
+    if incl is not None:
+        c = np.minimum(c, -signed_gap(incl, p))
+    return c
+
+
+def true_segment_clearance(zs, incl, a, b) -> float:
+    # a segment shorter than 1e-9 m as its start: GEOS misjudges denormal-length lines
+    seg = shapely.LineString([a, b]) if np.hypot(*(b - a)) > 1e-9 else shapely.Point(a)
+    best = math.inf
+    for z in zs:
+        if z.kind == "circle":
+            best = min(best, max(float(shapely.Point(z.vertices_ne[0]).distance(seg)) - z.radius_m, 0.0))
+        else:
+            best = min(best, float(exact_geom(z).distance(seg)))
+    if incl is not None:
+        if incl.kind == "circle":
+            c = incl.vertices_ne[0]
+            far = max(math.hypot(*(a - c)), math.hypot(*(b - c)))
+            best = min(best, max(incl.radius_m - far, 0.0))
+        else:
+            g = exact_geom(incl)
+            best = min(best, float(g.exterior.distance(seg)) if g.contains(seg) else 0.0)
+    return best
+
+
+@settings(max_examples=120, deadline=None)
+@given(zs=st.lists(any_zone, min_size=1, max_size=5), incl=st.none() | inclusions, p=points)
+def test_signed_clearance_matches_shapely(zs, incl, p):
+    m = 1.0
+    obs = ObstacleSet.from_zones(zs + ([incl] if incl is not None else []), margin_m=m)
+    ordered = _ordered(zs)
+    np.testing.assert_allclose(obs.signed_distances(p), np.column_stack([signed_gap(z, p) for z in ordered]), atol=1e-7)
+    c = true_clearance(ordered, incl, p)
+    np.testing.assert_allclose(obs.clearance(p), c, atol=1e-7)
+    far = (np.abs(c - m) > EPS) & (np.abs(c) > EPS)  # the inflated-margin test is clearance >= margin
+    np.testing.assert_array_equal((obs.point_violations(p) == 0)[far], (c >= m)[far])
+    np.testing.assert_array_equal(obs.in_margin(p)[far], ((c > 0) & (c < m))[far])
+
+
+@settings(max_examples=120, deadline=None)
+@given(zs=st.lists(any_zone, min_size=0, max_size=4), incl=st.none() | inclusions, a=points, b=points)
+def test_segment_clearance_matches_shapely(zs, incl, a, b):
+    assume(zs or incl is not None)
+    n = min(len(a), len(b))
+    a, b = a[:n], b[:n]
+    obs = ObstacleSet.from_zones(zs + ([incl] if incl is not None else []))
+    got = obs.segment_clearance(a, b)
+    for i in range(n):
+        assert got[i] == pytest.approx(true_segment_clearance(zs, incl, a[i], b[i]), abs=1e-7), (i, a[i], b[i])
+
+
+def _outward(z: Zone, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The point q of ``z``'s boundary nearest to p and the unit outward direction there
+    (away from the zone's inside)."""
+    if z.kind == "circle":
+        c = z.vertices_ne[0]
+        u = (p - c) / max(float(np.hypot(*(p - c))), 1e-12)
+        return c + z.radius_m * u, u
+    g = exact_geom(z)
+    q = np.asarray(shapely.ops.nearest_points(g.exterior, shapely.Point(p))[0].coords[0])
+    u = (p - q) / max(float(np.hypot(*(p - q))), 1e-12)
+    return q, (-u if g.contains(shapely.Point(p)) else u)
+
+
+@st.composite
+def margin_starts(draw, zones: list[Zone], m: float):
+    """Points placed inside the margin of one of ``zones`` (depth 1–99 % of it), with steps from
+    them: random ones and ones along the outward direction."""
+    k = draw(st.integers(1, 12))
+    a, b = [], []
+    for _ in range(k):
+        z = zones[draw(st.integers(0, len(zones) - 1))]
+        p = np.array([draw(coord), draw(coord)])
+        q, u = _outward(z, p)
+        if not np.all(np.isfinite(u)) or np.hypot(*u) < 0.5:
+            continue
+        if z.role == "inclusion":
+            u = -u
+        start = q + u * draw(st.floats(0.01, 0.99)) * m
+        if draw(st.booleans()):
+            t = draw(st.floats(0, 2 * math.pi))
+            step = draw(st.floats(0.0, 3.0 * m)) * np.array([math.cos(t), math.sin(t)])
+        else:
+            step = u * draw(st.floats(0.0, 3.0 * m))
+        a.append(start)
+        b.append(start + step)
+    assume(a)
+    return np.array(a), np.array(b)
+
+
+@settings(max_examples=150, deadline=None)
+@given(data=st.data(), zs=st.lists(any_zone, min_size=1, max_size=4), incl=st.none() | inclusions,
+       m=st.sampled_from([0.5, 2.0]))
+def test_an_accepted_escape_never_enters_a_raw_zone_nor_loses_clearance(data, zs, incl, m):
+    """The escape rule's soundness, shapely as the oracle: an accepted escape step starts inside
+    the margin (outside every raw zone), its segment never comes nearer the raw zones (nor the
+    area's border) than its start, and its end is outside the inflated zones or gained clearance."""
+    from companion.geo.obstacles import ESCAPE_GAIN_M
+
+    allz = zs + ([incl] if incl is not None else [])
+    obs = ObstacleSet.from_zones(allz, margin_m=m)
+    a, b = data.draw(margin_starts(allz, m))
+    ok = obs.escape_steps(a, b)
+    ca, cb = true_clearance(zs, incl, a), true_clearance(zs, incl, b)
+    for i in np.flatnonzero(ok):
+        assert 0.0 < ca[i] < m + 1e-9
+        assert true_segment_clearance(zs, incl, a[i], b[i]) >= ca[i] - 1e-5, (a[i], b[i])
+        assert cb[i] > ca[i]
+        assert cb[i] >= min(m, ca[i] + ESCAPE_GAIN_M) - 1e-7
+    valid = obs.steps_valid(a, b)
+    np.testing.assert_array_equal(valid, ok | obs.segments_clear(a, b))
+    for i in np.flatnonzero(valid):  # a valid step of either kind never touches a raw zone
+        assert true_segment_clearance(zs, incl, a[i], b[i]) > 0.0
+
+
+convex_zone = st.one_of(rects(), rotated_rects(), circles())
+
+
+def _inradius(z: Zone) -> float:
+    if z.kind == "circle":
+        return z.radius_m
+    v = z.vertices_ne  # rectangles (rotated or not): half the shorter side
+    return 0.5 * min(float(np.hypot(*(v[1] - v[0]))), float(np.hypot(*(v[2] - v[1]))))
+
+
+@settings(max_examples=150, deadline=None)
+@given(data=st.data(), z=convex_zone, inclusion=st.booleans(), m=st.sampled_from([0.5, 2.0]))
+def test_from_inside_the_margin_some_escape_always_exists(data, z, inclusion, m):
+    """Existence: from any point inside the margin of a convex exclusion zone, every step along
+    the outward normal longer than the minimum gain is a valid escape (the clearance grows at
+    rate 1 along it), and so is some of 72 directions; inside the margin of an inclusion zone's
+    border (a zone wide enough for the shrunk area to exist) some of 72 directions is valid."""
+    from companion.geo.obstacles import ESCAPE_GAIN_M
+
+    if inclusion:
+        z = _as_inclusion(z)
+        assume(_inradius(z) >= 2.0 * m)
+    obs = ObstacleSet.from_zones([z], margin_m=m)
+    a, _ = data.draw(margin_starts([z], m))
+    inner = obs.in_margin(a)
+    assume(inner.any())
+    t = np.arange(72) * (2 * math.pi / 72)
+    unit = np.column_stack([np.cos(t), np.sin(t)])
+    for p in a[inner]:
+        if not inclusion:
+            _, u = _outward(z, p)
+            steps = np.array([p + s * u for s in (ESCAPE_GAIN_M * 1.01, 0.5 * m, m, 3.0 * m)])
+            assert obs.steps_valid(p, steps).all(), (p, u, obs.clearance(p[None]))
+        for radius in (2.0 * ESCAPE_GAIN_M, m):
+            ring = p + radius * unit
+            assert obs.steps_valid(p, ring).any(), (p, radius)
+            assert not obs.segments_clear(p, ring).any()  # the margin trap the rule answers
+
+
+@settings(max_examples=100, deadline=None)
+@given(zs=st.lists(any_zone, min_size=1, max_size=4), a=points, b=points, m=margin)
+def test_outside_the_margin_steps_valid_is_exactly_segments_clear(zs, a, b, m):
+    """The fast path: a step starting outside the margin is judged exactly as before."""
+    n = min(len(a), len(b))
+    a, b = a[:n], b[:n]
+    obs = ObstacleSet.from_zones(zs, margin_m=m)
+    out = ~obs.in_margin(a)
+    np.testing.assert_array_equal(obs.steps_valid(a, b)[out], obs.segments_clear(a, b)[out])
+    if m == 0:
+        np.testing.assert_array_equal(obs.steps_valid(a, b), obs.segments_clear(a, b))
+
+
+def test_escape_from_a_rectangle_face():
+    """0.3 m inside a 2 m margin: no straight segment is clear, the outward half-plane escapes."""
+    obs = ObstacleSet.from_rects([[0, 0, 10, 10]], margin_m=2.0)
+    a = np.array([11.7, 5.0])
+    assert obs.clearance(a[None])[0] == pytest.approx(1.7)
+    t = np.arange(72) * (2 * math.pi / 72)
+    b = a + 3.0 * np.column_stack([np.cos(t), np.sin(t)])
+    assert obs.segments_clear(a, b).sum() == 0
+    ok = obs.steps_valid(a, b)
+    np.testing.assert_array_equal(ok, np.cos(t) > 1e-9)  # every direction with an outward component
+    assert not obs.steps_valid(a, np.array([[11.0, 5.0], [11.7, 9.0], [11.72, 5.0]])).any()  # deeper, level, too little gain
+    assert obs.steps_valid(a, np.array([[11.76, 5.0]]))[0]  # a 6 cm gain, still inside the margin
+    inside = np.array([5.0, 5.0])  # inside the raw zone: no escape
+    assert not obs.steps_valid(inside, b + (inside - a)).any()
+
+
+def test_clear_by_keeps_the_budget_unless_the_passage_is_too_narrow():
+    """The tracking-budget test: 2.5 m of clearance is demanded at an open face, not in a
+    4.6 m gap between two zones (its best is 2.3 m) nor where no direction gains."""
+    open_face = ObstacleSet.from_rects([[0, 0, 10, 10]], margin_m=2.5)
+    p = np.array([[12.2, 5.0], [12.6, 5.0], [11.0, 5.0], [11.6, 11.6]])  # the last by a corner, 2.26 m
+    np.testing.assert_array_equal(open_face.clear_by(p, 2.5, 0.5), [False, True, False, False])
+    gap = ObstacleSet.from_rects([[0, 0, 20, 47.7], [0, 52.3, 20, 100]], margin_m=2.5)
+    q = np.array([[10.0, 50.0], [10.0, 49.9], [10.0, 50.2], [10.0, 49.6], [20.5, 50.0], [30.0, 50.0]])  # [4]: at the mouth, 2.5 m is 0.5 m away
+    np.testing.assert_array_equal(gap.clear_by(q, 2.5, 0.5), [True, True, True, False, False, True])

@@ -108,10 +108,13 @@ async def test_mavsdk_px4_offboard_refused_without_stream_and_left_after_stop():
         await asyncio.sleep(0.3)
         await off.start()
         await v.wait_until(lambda s: s.mode == "OFFBOARD", 5)
-        # the link drops for 3 simulated seconds: the setpoint stream stops -> COM_OF_LOSS_T -> POSCTL (hold)
+        # the link drops for 3 simulated seconds: the setpoint stream stops -> COM_OF_LOSS_T + failsafe delay ->
+        # AUTO.RTL (no RC: PX4's position fallback ends in Return); MAVSDK's stream resumes -> OFFBOARD again
         v.start_outage(3.0)
         s = await v.wait_until(lambda s: s.mode != "OFFBOARD", 10)
-        assert s.mode == "POSCTL" and s.armed and not s.landed
+        assert s.mode == "AUTO.RTL" and s.armed and not s.landed
+        s = await v.wait_until(lambda s: s.mode == "OFFBOARD", 10)
+        assert s.armed and not s.landed
 
 
 @pytest.mark.timeout(120)

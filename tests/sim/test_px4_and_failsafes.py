@@ -45,11 +45,12 @@ def test_px4_offboard_proof_of_life_and_loss(threaded_vehicle, client_factory):
     assert v.state.mode == "OFFBOARD"
     _stream(c, 5, 0, -4, 1.5)
     assert v.state.north_m > 0.5
-    # stop streaming: after COM_OF_LOSS_T (1 s simulated) the vehicle leaves OFFBOARD for COM_OBL_RC_ACT=0
+    # stop streaming: after COM_OF_LOSS_T (1 s simulated) + the failsafe delay the vehicle leaves OFFBOARD;
+    # COM_OBL_RC_ACT=0 (position mode) needs RC, so without one PX4 returns (AUTO.RTL), as observed
     c.drain()
     assert c.recv("STATUSTEXT", 5, cond=lambda t: "offboard" in t.text.lower()) is not None
     s = v.wait_until_blocking(lambda s: s.mode != "OFFBOARD", 5)
-    assert s.mode == "POSCTL"
+    assert s.mode == "AUTO.RTL"
     # land -> auto disarm ~2 s after touchdown
     assert c.command(MAV.MAV_CMD_NAV_LAND, NAN, NAN, NAN, NAN, NAN, NAN, NAN) == 0
     v.wait_until_blocking(lambda s: s.landed, 30)

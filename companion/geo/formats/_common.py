@@ -46,6 +46,12 @@ TAKEOFF_COMMANDS = frozenset({22, 84})
 #: A take-off item this close to home (metres) is "take off here", not a waypoint.
 TAKEOFF_AT_HOME_M = 1.0
 
+#: Limits of what a fence/mission file may hold (docs/usage.md "Limits"): the largest real
+#: files seen are ~30 kB with ~20 zones; these bound the memory and time of loading a hostile
+#: or mistaken file. (The planner takes fewer zones still: planning.config.MAX_OBSTACLES.)
+MAX_FILE_BYTES = 50_000_000
+MAX_ZONES = 100_000
+
 
 @dataclass
 class GeoZone:
@@ -138,13 +144,16 @@ def read_text(path: str | os.PathLike) -> str:
     """The file as text: UTF-8 with or without a BOM; unreadable or empty files are errors."""
     p = str(path)
     try:
-        raw = Path(p).read_bytes()
+        with open(p, "rb") as f:  # a bounded read: also safe on a pipe or /dev/zero
+            raw = f.read(MAX_FILE_BYTES + 1)
     except FileNotFoundError:
         raise FenceFileError(p, "no such file") from None
     except IsADirectoryError:
         raise FenceFileError(p, "is a directory, not a file") from None
     except OSError as e:
         raise FenceFileError(p, f"cannot read: {e.strerror or e}") from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise FenceFileError(p, f"larger than the limit of {MAX_FILE_BYTES // 1_000_000} MB for a fence or mission file")
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as e:
@@ -152,6 +161,12 @@ def read_text(path: str | os.PathLike) -> str:
     if not text.strip():
         raise FenceFileError(p, "empty file")
     return text
+
+
+def check_zone_count(path: str, count: int) -> None:
+    """Refuse a file with more than :data:`MAX_ZONES` zones (before they are built)."""
+    if count > MAX_ZONES:
+        raise FenceFileError(path, f"{count} zones; a fence file may hold at most {MAX_ZONES}")
 
 
 # --------------------------------------------------------------------------- projection
@@ -221,6 +236,7 @@ def zone_to_local(path: str, gz: GeoZone, frame: LocalFrame) -> Zone:
 
 def to_fenceset(doc: GeoDoc, origin: LocalFrame | None) -> FenceSet:
     """Project a geodetic document onto the local NED frame at the chosen origin."""
+    check_zone_count(doc.path, len(doc.zones))
     frame = choose_origin(doc, origin)
     if origin is None:
         log.info("%s: local origin %s (%.7f, %.7f, %.1f m)", doc.path, doc.home_kind or "from content",

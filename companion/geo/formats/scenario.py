@@ -24,7 +24,7 @@ import numpy as np
 
 from companion.errors import FenceFileError
 from companion.geo.fences import FenceSet, Zone, circle_zone, open_ring, rect_zone
-from companion.geo.formats._common import number, origin_from
+from companion.geo.formats._common import check_zone_count, number, origin_from
 from companion.geo.frames import LocalFrame
 
 
@@ -89,10 +89,11 @@ def load_scenario(path: str, obj: object, origin: LocalFrame | None) -> FenceSet
     obstacles = obj.get("obstacles", [])
     if not isinstance(obstacles, list):
         raise FenceFileError(path, "must be a list of [xmin, ymin, xmax, ymax]", "obstacles")
-    zones = [rect_zone(*_box(path, f"obstacles[{i}]", o), name=f"obstacle {i}") for i, o in enumerate(obstacles)]
     extra = obj.get("zones", [])
     if not isinstance(extra, list):
         raise FenceFileError(path, "must be a list of zone objects", "zones")
+    check_zone_count(path, len(obstacles) + len(extra))
+    zones = [rect_zone(*_box(path, f"obstacles[{i}]", o), name=f"obstacle {i}") for i, o in enumerate(obstacles)]
     zones += [_zone(path, f"zones[{i}]", z) for i, z in enumerate(extra)]
     pts = {}
     for key in ("start", "goal"):

@@ -1,0 +1,140 @@
+"""Issues 9 and 10 in loopback flights: judged by the vehicle's truth, no planning from a glitch,
+the autopilots' own failsafes understood, a return home around the zones, clear refusals.
+
+The mock vehicle tracks like a real one (tracking error, EKF noise) unless a test says ``ideal``.
+Assertions are about outcomes (exit codes, events, the vehicle's truth), never timings.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import shapely
+
+from companion.flight.demo import place_map, run_demo
+from companion.flight.errors import EXIT_BAD_INPUT, EXIT_BREACH, EXIT_FENCES, EXIT_OK
+from companion.flight.failsafes import FailsafeConfig
+from companion.flight.mission import MissionConfig
+from companion.geo.frames import LocalFrame
+from companion.planning.config import PlannerConfig
+
+pytestmark = [pytest.mark.timeout(120), pytest.mark.slow]
+
+
+def speedup(dialect: str) -> float:
+    return 5.0 if dialect == "px4" else 10.0  # PX4's 1 s offboard timer: see test_flights.py
+
+
+async def after_takeoff(v, alt_m: float = 8.0, moved_m: float = 10.0, timeout_s: float = 30.0):
+    await v.wait_until(lambda s: s.rel_alt_m > alt_m and np.hypot(s.north_m, s.east_m) > moved_m, timeout_s)
+
+
+def raw_zones(map_path, home) -> list:
+    fs, *_ = place_map(map_path)
+    return [z.to_shapely() for z in fs.with_frame(LocalFrame(*home)).exclusions]
+
+
+def min_clearance_m(track_ne: np.ndarray, zones) -> float:
+    """Signed clearance of the track from ``zones`` (shapely oracle; > 0 outside)."""
+    line = shapely.LineString(track_ne) if len(track_ne) > 1 else shapely.Point(track_ne[0])
+    return float(min(-line.intersection(z).length if line.intersects(z) else line.distance(z) for z in zones))
+
+
+def cfg(dialect: str, **kw) -> MissionConfig:
+    return MissionConfig(planner=PlannerConfig(profile="guided", sensing="known", margin_m=2.0),
+                         time_scale=speedup(dialect), failsafe=kw.pop("failsafe", FailsafeConfig()), **kw)
+
+
+def names(res) -> list[str]:
+    return [e["event"] for e in res.flight.events]
+
+
+@pytest.mark.parametrize("dialect", ["ardupilot", "px4"])
+async def test_gps_glitch_is_held_through_and_never_ends_in_success_with_a_breach(map1, dialect):
+    async def glitch(v):
+        await after_takeoff(v)
+        v.start_gps_glitch()
+
+    res = await run_demo(map1, dialect, speedup(dialect), mission_cfg=cfg(dialect), during=glitch)
+    assert "position_untrusted" in names(res) and "position_trusted" in names(res), names(res)
+    # the safety rule, whatever happened: a breach never exits 0
+    if res.breaches or res.flight.breaches:
+        assert res.exit_code == EXIT_BREACH and res.flight.verdict == "BREACH"
+    else:
+        assert res.exit_code == EXIT_OK, res.flight.reason
+
+
+async def test_a_breach_the_vehicle_counts_is_never_success(map1, tmp_path):
+    """The companion flies without the zones the vehicle knows: the vehicle counts breaches → exit 8."""
+    empty = tmp_path / "empty.json"
+    empty.write_text(json.dumps({"frame": "local_ned", "bounds": [-50, -50, 150, 150], "obstacles": []}),
+                     encoding="utf-8")
+    res = await run_demo(map1, "ardupilot", speedup("ardupilot"), mission_cfg=cfg("ardupilot"),
+                         fly_overrides={"fences": str(empty)})
+    assert res.breaches > 0
+    assert res.flight.reached  # it did get there ...
+    assert res.flight.exit_code == EXIT_BREACH and res.exit_code == EXIT_BREACH  # ... but never as success
+    assert res.flight.breaches > 0 and "ZONE BREACH" in res.flight.reason
+    assert res.flight.summary()["verdict"] == "BREACH"
+
+
+@pytest.mark.parametrize("outage_s", [2.0, 4.5])
+async def test_px4_outage_resumes_and_is_not_a_takeover(map1, outage_s):
+    async def outage(v):
+        await after_takeoff(v)
+        v.start_outage(outage_s)
+
+    res = await run_demo(map1, "px4", speedup("px4"), mission_cfg=cfg("px4"), during=outage)
+    assert res.flight.exit_code == EXIT_OK, (res.flight.reason, names(res))
+    assert res.breaches == 0
+    assert "offboard_reengaged" in names(res) or "resumed" in names(res), names(res)
+    back = [e for e in res.flight.events if e["event"] == "link_back"]
+    for e in back:  # measured from the vehicle's last message to its first, not from our detection
+        assert e["outage_s"] >= outage_s * 0.8
+
+
+@pytest.mark.parametrize("dialect", ["ardupilot", "px4"])
+@pytest.mark.parametrize("map_name", ["map1.json", "map2.json"])
+async def test_then_rtl_flies_home_around_the_zones(map1, dialect, map_name):
+    path = map1.parent / map_name
+    res = await run_demo(path, dialect, speedup(dialect), mission_cfg=cfg(dialect, then="rtl"))
+    assert res.exit_code == EXIT_OK, (res.flight.reason, names(res))
+    assert res.flight.returned_home and "home_reached" in names(res)
+    assert res.breaches == 0
+    assert float(np.hypot(*res.track_ne[-1])) < 2.0  # landed at home (the vehicle's frame is its home)
+    # the truth track keeps well out of the raw zones (margin 2 m, less the tracking error)
+    assert min_clearance_m(res.track_ne, raw_zones(path, res.home)) > 0.5
+
+
+async def test_vehicle_outside_the_fence_file_is_one_clear_error_with_an_end_record(map1, tmp_path):
+    log = tmp_path / "f.jsonl"
+    res = await run_demo(map1, "ardupilot", speedup("ardupilot"), mission_cfg=cfg("ardupilot"), log_path=log,
+                         vehicle_overrides={"home": (-33.9, 151.2, 10.0, 0.0)})  # Sydney, not Zurich
+    assert res.flight.exit_code == EXIT_BAD_INPUT
+    assert "wrong fence file" in res.flight.reason
+    recs = [json.loads(line) for line in log.read_text().splitlines()]
+    assert recs[-1]["kind"] == "end" and recs[-1]["exit_code"] == EXIT_BAD_INPUT
+    assert res.flight.summary()["origin"] is not None
+
+
+async def test_fences_from_a_vehicle_with_no_zones_refuse_to_fly(map1, tmp_path):
+    res = await run_demo(map1, "px4", speedup("px4"), mission_cfg=cfg("px4"), fences_from_vehicle=True,
+                         vehicle_overrides={"fences_path": None})  # the vehicle holds no fence at all
+    assert res.flight.exit_code == EXIT_FENCES and "--allow-no-fences" in res.flight.reason
+    assert len(res.track_ne) == 0 or float(np.max(np.abs(res.track_ne))) < 0.5  # never took off
+
+
+@pytest.mark.parametrize("dialect", ["ardupilot", "px4"])
+async def test_map1_fences_too_many_for_the_autopilot_are_fitted_and_flown(map1, dialect, tmp_path):
+    """Map #1 is 80 fence items (20 rectangles); ArduCopter takes 70, PX4 64: the refused upload is fitted and retried."""
+    log = tmp_path / "f.jsonl"
+    res = await run_demo(map1, dialect, speedup(dialect), mission_cfg=cfg(dialect), log_path=log,
+                         fly_overrides={"upload_fences": True})
+    recs = [json.loads(line) for line in log.read_text().splitlines()]
+    up = [r for r in recs if r.get("event") == "fences_uploaded"]
+    assert up and "zones uploaded" in up[0]["summary"] and "the vehicle refused 80 items" in up[0]["summary"], up
+    assert res.exit_code == EXIT_OK, res.flight.reason
+    assert res.breaches == 0
