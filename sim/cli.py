@@ -118,6 +118,16 @@ def _instance(value: str) -> int:
     return n
 
 
+def _seed(value: str) -> int:
+    try:
+        n = int(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {value!r}") from None
+    if n < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {n}")
+    return n
+
+
 def _sysid(value: str) -> int:
     try:
         n = int(value)
@@ -155,6 +165,13 @@ def _positive(value: str) -> float:
     return x
 
 
+def _speedup(value: str) -> float:
+    x = _positive(value)
+    if x > 1000:
+        raise argparse.ArgumentTypeError(f"must be at most 1000, got {value!r}")
+    return x
+
+
 def build_parser(prog: str = "python -m sim") -> argparse.ArgumentParser:
     p = _Parser(
         prog=prog,
@@ -174,7 +191,7 @@ def build_parser(prog: str = "python -m sim") -> argparse.ArgumentParser:
     p.add_argument("--sysid", type=_sysid, default=1, help="MAVLink system id 1..255 (default 1); compid is always 1")
     p.add_argument("--home", type=_home, default=DEFAULT_HOME, metavar="LAT,LON,ALT,HDG",
                    help="home = EKF origin: degrees, degrees, metres AMSL, heading degrees (default %(default)s)")
-    p.add_argument("--speedup", type=_positive, default=1.0, metavar="K",
+    p.add_argument("--speedup", type=_speedup, default=1.0, metavar="K",
                    help="simulated time runs K times faster than the wall clock (default 1)")
     p.add_argument("--fences", metavar="FILE",
                    help="fence file: GeoJSON, QGC .plan, QGC WPL 110 (5001-5004), local_ned scenario JSON, "
@@ -195,7 +212,11 @@ def build_parser(prog: str = "python -m sim") -> argparse.ArgumentParser:
                    help="ignore unsigned COMMAND_*, SET_POSITION_TARGET_*, SET_MODE, MISSION_*, PARAM_SET")
     p.add_argument("--param", action="append", type=_param, default=[], metavar="NAME=VALUE",
                    help="set a parameter at boot (repeatable), e.g. --param FENCE_ENABLE=1")
-    p.add_argument("--seed", type=int, default=0, help="seed of the fault generator (default 0)")
+    p.add_argument("--seed", type=_seed, default=0, help="seed of the fault generator (default 0)")
+    p.add_argument("--ideal", action="store_true",
+                   help="track position targets exactly and report the true position (no tracking error, no EKF noise)")
+    p.add_argument("--fence-capacity", type=_seed, default=None, metavar="N",
+                   help="fence items an upload may hold (default: 70 ardupilot, 64 px4); more -> MISSION_ACK NO_SPACE")
     p.add_argument("-v", "--verbose", action="count", default=0, help="log more (-v info, -vv debug) to stderr")
     return p
 
@@ -217,7 +238,8 @@ def config_from_args(ns: argparse.Namespace) -> VehicleConfig:
         out=tuple(outs) if outs else None, listen=listen, fences_path=ns.fences, log_path=ns.log,
         loss=ns.loss, latency_ms=ns.latency, outage=ns.outage, reject_arm=ns.reject_arm,
         gps_glitch_at_s=ns.gps_glitch, signing_key=ns.signing_key, require_signing=ns.require_signing,
-        seed=ns.seed, params=dict(ns.param), signing_state_path=ns.signing_state)
+        seed=ns.seed, params=dict(ns.param), signing_state_path=ns.signing_state, ideal=ns.ideal,
+        fence_capacity=ns.fence_capacity)
 
 
 def _value_options(parser: argparse.ArgumentParser) -> set[str]:
@@ -322,7 +344,7 @@ def main(argv: list[str] | None = None, prog: str = "python -m sim") -> int:
         return 2
     try:
         asyncio.run(_serve(cfg))
-    except (FenceError, SigningStateError) as exc:
+    except (FenceError, SigningStateError, ValueError) as exc:  # a configuration the vehicle refuses
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:

@@ -113,6 +113,12 @@ class Faults:
             return GPS_GLITCH_OFFSET_NE_M
         return (0.0, 0.0)
 
+    def start_gps_glitch(self, t_s: float) -> None:
+        """(Re)start the GPS glitch at simulated time t_s (one glitch at a time)."""
+        if not (math.isfinite(t_s) and t_s >= 0):
+            raise ValueError(f"glitch start must be >= 0, got {t_s}")
+        self.gps_glitch_at_s = float(t_s)
+
     def gps_glitching(self, t_s: float) -> bool:
         return self.gps_offset_ne_m(t_s) != (0.0, 0.0)
 

@@ -18,7 +18,7 @@ passes the state, `shape()` returns the command to integrate.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Mapping
+from typing import Protocol
 
 from . import dynamics as dyn
 from .tracking import Tracker
@@ -37,6 +37,12 @@ PX4_EXTRA_DEFAULTS: dict[str, tuple[float, int]] = {}
 
 # ArduCopter modes whose climb rate comes from the throttle stick.
 ARDUPILOT_STICK_MODES = frozenset({"STABILIZE", "ACRO", "ALT_HOLD", "LOITER", "POSHOLD"})
+
+
+class ParamSource(Protocol):
+    """Anything with ParamStore's get(name, default)."""
+
+    def get(self, name: str, default: float | None = None) -> float: ...
 
 
 def extra_defaults(dialect: str) -> dict[str, tuple[float, int]]:
@@ -58,7 +64,7 @@ class ShapeInputs:
 class Shaper:
     """Turns the controller's command into the one the real autopilot would fly."""
 
-    def __init__(self, dialect: str, params: Mapping[str, float] | object, tracker: Tracker):
+    def __init__(self, dialect: str, params: ParamSource, tracker: Tracker):
         self._px4 = dialect == "px4"
         self._params = params
         self._tracker = tracker
@@ -66,8 +72,7 @@ class Shaper:
         self.stick_descent = False   # last shaped command was a stick descent (for tests/inspection)
 
     def _p(self, name: str, default: float) -> float:
-        get = getattr(self._params, "get")
-        return float(get(name, default))
+        return float(self._params.get(name, default))
 
     def pilot_descent_mps(self) -> float:
         dn = self._p("PILOT_SPEED_DN", 0.0)

@@ -46,7 +46,7 @@ class TrackingProfile:
 
 # Tuned so a corner flown with targets on a line crosses it by ~0.01-0.12 m (ArduCopter) and
 # ~0.2-1 m (PX4), see tests/sim/test_realism.py.
-ARDUPILOT_TRACKING = TrackingProfile(lag_s=0.35, wander_sigma_m=0.04, wander_tau_s=4.0,
+ARDUPILOT_TRACKING = TrackingProfile(lag_s=0.3, wander_sigma_m=0.03, wander_tau_s=4.0,
                                      ekf_h_sigma_m=0.02, ekf_h_tau_s=0.5, ekf_v_sigma_m=0.03, ekf_v_tau_s=1.0)
 PX4_TRACKING = TrackingProfile(lag_s=0.8, wander_sigma_m=0.25, wander_tau_s=3.0,
                                ekf_h_sigma_m=0.04, ekf_h_tau_s=0.5, ekf_v_sigma_m=0.5, ekf_v_tau_s=3.0)

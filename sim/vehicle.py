@@ -521,6 +521,10 @@ class MockVehicle:
         """Cut the link (both ways) for `duration_s` simulated seconds from now."""
         self._call_in_loop(lambda: self.faults.add_outage(self._sim_time_s, duration_s))
 
+    def start_gps_glitch(self) -> None:
+        """Start a GPS glitch now (simulated time), as `--gps-glitch T` does at T (sim/faults.py)."""
+        self._call_in_loop(lambda: self.faults.start_gps_glitch(self._sim_time_s))
+
     def pilot_set_mode(self, mode: str) -> None:
         """What an RC mode switch does: change mode without any MAVLink command."""
         if mode not in self.dialect.modes():
@@ -860,7 +864,10 @@ class MockVehicle:
             if not self.dialect.is_px4 and t - tg.t_s > self.params.get("GUID_TIMEOUT", 3.0):
                 return dyn.Velocity(0.0, 0.0, 0.0, tg.yaw)
             return dyn.Velocity(tg.vn, tg.ve, tg.vd, tg.yaw)
-        return dyn.GoTo(tg.n, tg.e, tg.d, tg.yaw)
+        # The position controller acts on the EKF's estimate, not the truth: during a GPS glitch the
+        # estimate is off by the glitch, and the vehicle flies so that the *estimate* reaches the target.
+        dn, de = self.faults.gps_offset_ne_m(t)
+        return dyn.GoTo(tg.n - dn, tg.e - de, tg.d, tg.yaw)
 
     def _landed_state(self) -> int:
         pm = self._pm
@@ -1737,7 +1744,8 @@ class MockVehicle:
         hdg = int(math.degrees(pm.yaw_rad) % 360 * 100)
         return self._mav.global_position_int_encode(
             self._boot_ms(), int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000)),
-            int(round(-self._reported_down() * 1000)), int(pm.vn_mps * 100), int(pm.ve_mps * 100), int(pm.vd_mps * 100), hdg)
+            int(round(-self._reported_down() * 1000)), int(pm.vn_mps * 100), int(pm.ve_mps * 100),
+            int(pm.vd_mps * 100), hdg)
 
     def _gen_local_position_ned(self) -> Any:
         n, e = self._reported_ne()

@@ -5,7 +5,8 @@ counts
 
 - the rise of FENCE_STATUS ``breach_count`` over its first value this flight (ArduPilot streams
   it; PX4 does not);
-- breach STATUSTEXTs ("Fence Breached", "Polygon fence breached", PX4's "Geofence violated") —
+- breach reports in the vehicle's texts — ArduPilot's STATUSTEXT ("Fence Breached", "Polygon fence
+  breached") and PX4's EVENT ("Geofence violated"; PX4 sends STATUSTEXT only to ground stations) —
   counted once per report, since a report may come with or without FENCE_STATUS;
 - entries of the measured track into a raw (not inflated) zone or out of the operating area —
   only for positions the companion trusts (a GPS glitch moves the estimate, not the vehicle).
@@ -53,22 +54,23 @@ class BreachWatch:
         return max(self.fence_status_count, self.statustext_count, self.track_count)
 
     def on_message(self, m) -> None:
-        """A link listener: FENCE_STATUS and STATUSTEXT from the vehicle."""
+        """A link listener: FENCE_STATUS from the vehicle."""
         if self.target is not None and (m.get_srcSystem(), m.get_srcComponent()) != self.target:
             return
-        t = m.get_type()
-        if t == "FENCE_STATUS":
+        if m.get_type() == "FENCE_STATUS":
             n = int(m.breach_count)
             if self.fence_status_first is None:
                 self.fence_status_first = n
             self.fence_status_count = max(self.fence_status_count, n - self.fence_status_first)
-        elif t == "STATUSTEXT":
-            text = m.text if isinstance(m.text, str) else bytes(m.text).decode("utf-8", "replace")
-            text = text.rstrip("\x00")
-            if is_breach_text(text):
-                self.statustext_count += 1
-                self.texts.append(text)
-                log.error("the vehicle reports a breach: %s", text)
+
+    def on_text(self, vt) -> None:
+        """A text listener (:class:`companion.mavlink.texts.VehicleText`: STATUSTEXT or PX4 EVENT)."""
+        if self.target is not None and (vt.src_system, vt.src_component) != self.target:
+            return
+        if is_breach_text(vt.text):
+            self.statustext_count += 1
+            self.texts.append(vt.text)
+            log.error("the vehicle reports a breach: %s", vt.text)
 
     def on_position(self, ne: np.ndarray) -> bool:
         """A trusted measured position (2,); True when it is a new entry into a raw zone."""

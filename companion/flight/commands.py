@@ -24,7 +24,7 @@ from companion.flight import transfer
 from companion.flight.errors import EXIT_BAD_INPUT, EXIT_INTERRUPTED, FenceError, FlightError
 from companion.flight.failsafes import FailsafeConfig
 from companion.flight.flightlog import FlightLog, plot_log
-from companion.flight.mission import MissionConfig, MissionResult, MissionRunner
+from companion.flight.mission import FLIGHT_TRACKING_BUDGET_M, MissionConfig, MissionResult, MissionRunner
 from companion.flight.vehicle import Vehicle
 from companion.geo.fences import FenceSet
 from companion.mavlink.errors import LinkError
@@ -32,6 +32,9 @@ from companion.mavlink.link import LinkConfig, open_link, signing_key_from_text
 from companion.planning.config import PlannerConfig
 
 log = logging.getLogger(__name__)
+
+#: The shortest wait for a COMMAND_ACK, wall seconds, whatever the time scale (issue 9).
+COMMAND_TIMEOUT_MIN_S = 0.5
 
 #: Mission commands flown as waypoints when a mission is downloaded from the vehicle.
 NAV_WAYPOINT_COMMANDS = frozenset({mav2.MAV_CMD_NAV_WAYPOINT, mav2.MAV_CMD_NAV_SPLINE_WAYPOINT,
@@ -193,9 +196,11 @@ async def fly_async(opts: FlyOptions, fences: FenceSet | None = None, on_ready: 
             return r
 
         async with open_link(link_cfg) as link:
-            # 1 s per attempt in vehicle time (a sped-up mock answers at once), 6 attempts in all
-            vehicle = Vehicle(link, setpoint_frame=opts.setpoint_frame, command_timeout_s=max(1.0 / scale, 0.05),  # type: ignore[arg-type]
-                              command_retries=5)
+            # 1 s per attempt in vehicle time, but never below 0.5 s of wall time: the network's
+            # latency does not speed up with the mock (a 150 ms link needs 300 ms for an ACK).
+            # 9 attempts: at 30 % loss each way a command still gets through 99.8 % of the time.
+            vehicle = Vehicle(link, setpoint_frame=opts.setpoint_frame,  # type: ignore[arg-type]
+                              command_timeout_s=max(1.0 / scale, COMMAND_TIMEOUT_MIN_S), command_retries=8)
             try:
                 try:
                     await vehicle.wait_ready(opts.ready_timeout_s, rate_hz=max(opts.mission_cfg.rate_hz, 10.0))
@@ -234,7 +239,8 @@ def planner_config(profile: str = "guided", bees: int = 40, iters: int = 8, max_
 
         weights = parse_weights(weights)
     return PlannerConfig(bees=bees, iters=iters, max_steps=max_steps, region_m=region, weights=tuple(weights),  # type: ignore[arg-type]
-                         distance=distance, margin_m=margin, profile=profile, limit=limit, sensing=sensing)  # type: ignore[arg-type]
+                         distance=distance, margin_m=margin, profile=profile, limit=limit, sensing=sensing,  # type: ignore[arg-type]
+                         tracking_budget_m=FLIGHT_TRACKING_BUDGET_M)
 
 
 def print_summary(result: MissionResult, extra: dict | None = None, file=None) -> None:

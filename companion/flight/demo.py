@@ -355,10 +355,16 @@ def validate_demo(map: str, dialect: str, speedup: str | float, out: str | None,
     sd = _seed(seed)
     _writable_file(out, "--out")
     _writable_file(log, "--log")
+    if log is not None:
+        from companion.flight.flightlog import check_log_path
+
+        check_log_path(log)  # an existing log is never replaced
     if not Path(map).is_file():
         raise BeelineError(f"--map {map}: no such file")
     try:
-        place_map(map)
+        from companion.planning.offline import check_zone_limit
+
+        check_zone_limit(place_map(map)[0], map)
     except BeelineError as exc:
         msg = str(exc) if str(map) in str(exc) else f"--map {map}: {exc}"
         raise BeelineError(msg.splitlines()[0] if msg else f"--map {map}: not a map") from None

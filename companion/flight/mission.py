@@ -11,9 +11,12 @@ the vehicle is within ``acceptance_m`` of the target or the target goes stale (`
 Legs (a goal, or a waypoint mission) are flown in order, each at its own altitude when
 ``leg_alts_m`` gives one, else at ``alt_m``; then ``then`` = land | rtl | hold.
 
-Defence in depth: every planned step is re-checked (``segments_clear`` from the measured
-position and ``point_violations`` of the target) before it is streamed; a failing step is
-never sent. (The link reader and heartbeat sender are owned by the link's own TaskGroup, see
+Defence in depth: every planned step is re-checked with the planner's own rule
+(``ObstacleSet.steps_valid`` from the *measured* position: the segment clear of the inflated
+zones, or — when tracking error has put the vehicle inside a margin — an escape that only gains
+clearance and never touches a raw zone) before it is streamed; a failing step is never sent.
+Targets keep ``tracking_budget_m`` (0.5 m in flight) more than the margin where the free space
+allows, so the vehicle's tracking error stays out of the margin. (The link reader and heartbeat sender are owned by the link's own TaskGroup, see
 :func:`companion.mavlink.link.open_link`.)
 """
 
@@ -44,6 +47,8 @@ from companion.planning.planner import check_scenario, path_length
 log = logging.getLogger(__name__)
 
 Then = Literal["land", "rtl", "hold"]
+#: Room kept for the vehicle's tracking error beyond the margin (real PX4 SITL strayed 0.2–1 m).
+FLIGHT_TRACKING_BUDGET_M = 0.5
 
 
 @dataclass(frozen=True, slots=True)
@@ -62,7 +67,8 @@ class MissionConfig:
     alt_acceptance_m: float = 1.0
     stale_s: float = 5.0
     then: Then = "land"
-    planner: PlannerConfig = field(default_factory=lambda: PlannerConfig(profile="guided", sensing="known", margin_m=2.0))
+    planner: PlannerConfig = field(default_factory=lambda: PlannerConfig(profile="guided", sensing="known", margin_m=2.0,
+                                                                         tracking_budget_m=FLIGHT_TRACKING_BUDGET_M))
     seed: int = 0
     failsafe: FailsafeConfig = field(default_factory=FailsafeConfig)
     status: bool = False
@@ -196,10 +202,14 @@ class MissionRunner:
 
     # ---------------------------------------------------------------- checks
     def check(self, start_ne: np.ndarray) -> None:
-        """ScenarioError if the start or any leg end is inside an inflated zone / outside the area."""
+        """ScenarioError if the start is inside a raw zone or any leg end is inside an inflated zone,
+        or either is outside the area. A start inside a margin (a vehicle parked near a zone, or
+        drifted there) is fine: its first step escapes."""
+        raw = self.breach.raw
         prev = start_ne
-        for leg in self.legs:
-            check_scenario(self.obstacles, prev, leg, self.bounds)
+        for i, leg in enumerate(self.legs):
+            check_scenario(self.obstacles, leg, leg, self.bounds)
+            check_scenario(raw if i == 0 else self.obstacles, prev, prev, self.bounds)
             prev = leg
 
     def step_is_clear(self, a: np.ndarray, b: np.ndarray) -> bool:
@@ -234,7 +244,8 @@ class MissionRunner:
             self._finish()
             return self.result
         self._warn_autopilot_rtl(start)
-        removers = [v.link.add_listener(self.watch.on_message), v.link.add_listener(self.breach.on_message)]
+        removers = [v.link.add_listener(self.watch.on_message), v.link.add_listener(self.breach.on_message),
+                    v.link.add_text_listener(self.breach.on_text)]
         try:
             # Spawning takes ~0.5 s of the other core: start it now, it comes up during takeoff.
             self.planner.start()

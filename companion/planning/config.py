@@ -48,9 +48,10 @@ class PlannerConfig:
                 same either way.
     adaptive    weights set per step by rules (planning/adaptive.py; the paper's conclusion 4).
     tracking_budget_m  room left for the vehicle's tracking error: candidate END points must be
-                outside the zones inflated by margin + budget (a step whose candidates all fail
-                that is re-planned without it), segments are still checked against the margin
-                (with the escape rule). The goal itself is exempt. 0 = off (the paper, offline).
+                outside the zones inflated by margin + budget wherever the free space allows it
+                (a passage narrower than 2·(margin + budget) needs the margin only), segments are
+                still checked against the margin (with the escape rule). The goal is exempt.
+                0 = off (the paper, offline); the flight sets it.
     """
 
     bees: int = 40

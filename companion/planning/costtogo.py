@@ -15,10 +15,9 @@ step's length.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
-
-from dataclasses import replace
 
 from companion.geo.obstacles import ESCAPE_TOL_M, ObstacleSet
 from companion.planning.objective import f1_goal_distance

@@ -134,10 +134,11 @@ class Planner:
 
     def search(self, problem: StepProblem, box: np.ndarray, rng: np.random.Generator):
         """cABC over the region, relaxing only when nothing feasible is found: first the tracking
-        budget (a passage narrower than 2·(margin + budget) stays passable), then — escaping
-        from the margin — the demand that the end leave the margin (an end that only gains
-        ``ESCAPE_GAIN_M`` of clearance). A plain step from outside the margin with no budget is
-        one run, exactly as before. Returns the result and the reason to report ("" if none)."""
+        budget (a safety net: :meth:`ObstacleSet.clear_by` already waives it where the free
+        space is too narrow), then — escaping from the margin — the demand that the end leave
+        the margin (an end that only gains ``ESCAPE_GAIN_M`` of clearance). A plain step from
+        outside the margin with no budget is one run, exactly as before. Returns the result and
+        the reason to report ("" if none)."""
         cfg = self.config
         first = replace(problem, escape_gain_m=math.inf) if problem.escape else problem
         passes = [(first, "")]

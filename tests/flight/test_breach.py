@@ -28,10 +28,14 @@ def test_fence_status_counts_the_rise_over_the_first_value():
     assert w.count == 1 and w.fence_status_count == 1
 
 
-def test_statustext_and_track_entries():
+def test_texts_and_track_entries():
+    from companion.mavlink.texts import VehicleText
+
     w = _watch()
-    w.on_message(mav2.MAVLink_statustext_message(2, b"Fence Breached"))
-    assert w.statustext_count == 1
+    w.on_text(VehicleText(0.0, 2, "Fence Breached", 1, 1))
+    w.on_text(VehicleText(0.0, 2, "Geofence violated", 1, 1, source="EVENT", event_id=1))
+    w.on_text(VehicleText(0.0, 6, "Glitch cleared", 1, 1))
+    assert w.statustext_count == 2
     assert not w.on_position(np.array([5.0, 5.0]))
     assert w.on_position(np.array([15.0, 15.0]))       # entry
     assert not w.on_position(np.array([15.5, 15.0]))   # still inside: the same breach

@@ -18,7 +18,7 @@ from companion.flight import transfer
 from companion.flight.demo import place_map, run_demo
 from companion.flight.errors import EXIT_LINK, EXIT_OK, EXIT_PILOT, EXIT_REJECTED, EXIT_SIGNING
 from companion.flight.failsafes import FailsafeConfig
-from companion.flight.mission import MissionConfig
+from companion.flight.mission import FLIGHT_TRACKING_BUDGET_M, MissionConfig
 from companion.geo.frames import LocalFrame
 from companion.planning.config import PlannerConfig
 
@@ -39,8 +39,16 @@ KEY = bytes(range(1, 33))
 
 def mission_cfg(dialect: str = "ardupilot", **kw) -> MissionConfig:
     fs = kw.pop("failsafe", FailsafeConfig())
-    return MissionConfig(planner=PlannerConfig(profile="safe", margin_m=MARGIN_M),
+    return MissionConfig(planner=PlannerConfig(profile="guided", sensing="known", margin_m=MARGIN_M,
+                                               tracking_budget_m=FLIGHT_TRACKING_BUDGET_M),  # the flight default
                          time_scale=speedup(dialect), failsafe=fs, **kw)
+
+
+def raw_distance_m(track_ne: np.ndarray, map_path, home) -> float:
+    """The truth track's smallest distance to a raw zone (shapely oracle; 0 inside one)."""
+    fs, *_ = place_map(map_path)
+    union = shapely.union_all([z.to_shapely() for z in fs.with_frame(LocalFrame(*home)).exclusions])
+    return float(np.min(shapely.distance(shapely.points(track_ne), union)))
 
 
 def inflated_zones(map_path, home) -> list:
@@ -70,7 +78,9 @@ async def test_fly_map1_to_the_goal_and_land(map1, dialect, tmp_path):
     assert res.flight.reached, res.flight.reason
     assert res.flight.exit_code == EXIT_OK
     assert res.breaches == 0
-    assert min_clearance_m(res.track_ne, inflated_zones(map1, res.home)) > -0.25  # position-control tolerance
+    # the vehicle tracks like a real one (tracking error, EKF noise): it may stray into the margin,
+    # but by less than the tracking budget the targets keep
+    assert raw_distance_m(res.track_ne, map1, res.home) >= MARGIN_M - FLIGHT_TRACKING_BUDGET_M
     assert res.flight.origin_source == "GPS_GLOBAL_ORIGIN"
     assert (tmp_path / "t.png").stat().st_size > 0
     assert res.flight.setpoints_sent > 0
@@ -87,7 +97,9 @@ async def test_fences_from_vehicle_equal_the_file(map1):
     lat, lon = anchor.to_geodetic(start[None])
     home = (float(lat[0]), float(lon[0]), anchor.alt_m)
     vf = LocalFrame(*home)
-    async with MockVehicle(VehicleConfig(dialect="px4", home=(*home, 0.0), speedup=SPEEDUP, listen=("127.0.0.1", 0))) as v:
+    # room for all 80 items: the round trip is the point here (capacity: tests/integration/test_safety.py)
+    async with MockVehicle(VehicleConfig(dialect="px4", home=(*home, 0.0), speedup=SPEEDUP, listen=("127.0.0.1", 0),
+                                         fence_capacity=200)) as v:
         async with open_link(LinkConfig(url=f"udpout:127.0.0.1:{v.listen_address[1]}")) as link:
             veh = Vehicle(link)
             try:

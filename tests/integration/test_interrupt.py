@@ -77,6 +77,9 @@ async def test_ctrl_c_mid_flight_holds_and_exits_130(dialect, tmp_path):
                     await proc.wait()
             assert proc.returncode == 130, err.decode(errors="replace")[-2000:]
             assert "interrupted" in err.decode(errors="replace")
+            # the summary is printed, and the companion does not warn about its own hold as a takeover
+            assert "Beeline flight" in out.decode(errors="replace") and "interrupted" in out.decode(errors="replace")
+            assert "stopped commanding" not in err.decode(errors="replace")
             # the vehicle holds where it was: in the hold mode, slowing down, not flying away
             await asyncio.sleep(0.5)  # 5 s of vehicle time to brake
             s1 = v.state
