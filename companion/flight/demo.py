@@ -318,18 +318,6 @@ def parse_faults(loss: str | float | None = None, latency: str | float | None = 
     return DemoFaults(lo, lat, out, glitch)
 
 
-def _writable_file(path: str | None, what: str) -> None:
-    """An output file's directory must exist (nothing is created, nothing written here)."""
-    if path is None:
-        return
-    p = Path(path)
-    if p.is_dir():
-        raise BeelineError(f"{what} {path}: is a directory")
-    parent = p.parent if str(p.parent) else Path(".")
-    if not parent.is_dir():
-        raise BeelineError(f"{what} {path}: directory {parent} does not exist")
-
-
 def _seed(text: str | int) -> int:
     try:
         v = int(str(text).strip())
@@ -353,12 +341,13 @@ def validate_demo(map: str, dialect: str, speedup: str | float, out: str | None,
     if not 0.0 < a <= 1000.0:
         raise BeelineError(f"--alt must be in (0, 1000] m, got {alt!r}")
     sd = _seed(seed)
-    _writable_file(out, "--out")
-    _writable_file(log, "--log")
-    if log is not None:
-        from companion.flight.flightlog import check_log_path
+    from companion.fileio import check_output_path
+    from companion.flight.flightlog import check_log_path
 
-        check_log_path(log)  # an existing log is never replaced
+    if out is not None:
+        check_output_path(out, "--out")
+    if log is not None:
+        check_log_path(log)  # its directory must exist, and an existing log is never replaced
     if not Path(map).is_file():
         raise BeelineError(f"--map {map}: no such file")
     try:
