@@ -15,7 +15,7 @@ import pytest
 import shapely
 
 from companion.flight.demo import place_map, run_demo
-from companion.flight.errors import EXIT_BAD_INPUT, EXIT_BREACH, EXIT_FENCES, EXIT_OK
+from companion.flight.errors import EXIT_BAD_INPUT, EXIT_BREACH, EXIT_FENCES, EXIT_OK, EXIT_REJECTED
 from companion.flight.failsafes import FailsafeConfig
 from companion.flight.mission import FLIGHT_TRACKING_BUDGET_M, MissionConfig
 from companion.geo.frames import LocalFrame
@@ -46,7 +46,8 @@ def min_clearance_m(track_ne: np.ndarray, zones) -> float:
 def cfg(dialect: str, **kw) -> MissionConfig:
     return MissionConfig(planner=PlannerConfig(profile="guided", sensing="known", margin_m=2.0,
                                                        tracking_budget_m=FLIGHT_TRACKING_BUDGET_M),
-                         time_scale=speedup(dialect), failsafe=kw.pop("failsafe", FailsafeConfig()), **kw)
+                         time_scale=kw.pop("time_scale", speedup(dialect)),
+                         failsafe=kw.pop("failsafe", FailsafeConfig()), **kw)
 
 
 def names(res) -> list[str]:
@@ -141,3 +142,20 @@ async def test_map1_fences_too_many_for_the_autopilot_are_fitted_and_flown(map1,
     assert up and "zones uploaded" in up[0]["summary"] and "the vehicle refused 80 items" in up[0]["summary"], up
     assert res.exit_code == EXIT_OK, res.flight.reason
     assert res.breaches == 0
+
+
+async def test_readiness_over_a_slow_link_at_speedup(map1):
+    """200 ms each way at speedup 20: 1 s of vehicle time is 50 ms of wall time, shorter than the
+    network's 400 ms round trip — ACK waits are never scaled below 0.5 s of wall time (it used to give
+    "no COMMAND_ACK" after 6 x 50 ms). A short hop, since 200 ms of latency is 4 s of vehicle time."""
+    res = await run_demo(map1, "ardupilot", 20.0, mission_cfg=cfg("ardupilot", time_scale=20.0),
+                         vehicle_overrides={"latency_ms": 200.0}, fly_overrides={"goal_ne": (0.0, 4.0)})
+    assert "COMMAND_ACK" not in res.flight.reason, res.flight.reason
+    assert res.flight.legs_reached == 1, res.flight.reason
+
+
+async def test_px4_refusal_reason_arrives_as_an_event(map1):
+    """PX4 sends STATUSTEXT only to ground stations: the arm refusal's reason comes as EVENT (id 410)."""
+    res = await run_demo(map1, "px4", speedup("px4"), mission_cfg=cfg("px4"), vehicle_overrides={"reject_arm": True})
+    assert res.flight.exit_code == EXIT_REJECTED
+    assert "Arming denied" in res.flight.reason, res.flight.reason
