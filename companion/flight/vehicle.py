@@ -51,6 +51,8 @@ LANDED_ON_GROUND = mav2.MAV_LANDED_STATE_ON_GROUND
 #: A silence from the vehicle at least this long (vehicle seconds) is an outage: telemetry streams at
 #: >= 10 Hz, so even 30 % loss leaves gaps well below it.
 OUTAGE_GAP_S = 0.7
+#: Takeoff sequences tried when the vehicle disarms itself on the ground before the climb starts.
+TAKEOFF_ATTEMPTS = 3
 
 
 def command_name(cmd: int) -> str:
@@ -449,19 +451,17 @@ class Vehicle:
         without a live stream), and climb on the setpoints.
         """
         here = self.position_ne()
-        if self.dialect.is_px4:
-            self.set_setpoint(here, alt_m)
-            self.commanding = True
-            await asyncio.sleep(1.2 / self.time_scale)
-            if self.setpoints_sent == 0:
-                raise NotReady("PX4 takeoff needs the setpoint stream running")
-            await self.arm()
-            await self.set_mode(self.dialect.guided_mode)
-        else:
-            await self.set_mode(self.dialect.guided_mode)
-            await self.arm()
-            await self.command(mav2.MAV_CMD_NAV_TAKEOFF, p7=float(alt_m))
-            self.set_setpoint(here, alt_m)
+        for attempt in range(1, TAKEOFF_ATTEMPTS + 1):
+            try:
+                await self._start_takeoff(here, alt_m)
+                break
+            except (CommandRejected, NotReady) as exc:
+                # Armed but not yet climbing, an autopilot disarms on its own (ArduCopter DISARM_DELAY
+                # 10 s, PX4 COM_DISARM_PRFLT): a lossy link or an outage can delay our next command
+                # past it. Armed again from the start, a bounded number of times; anything else is final.
+                if attempt == TAKEOFF_ATTEMPTS or not await self._disarmed_on_ground():
+                    raise
+                log.warning("takeoff: the vehicle disarmed on the ground before climbing (%s); arming again", exc)
         guided = self.dialect.guided_mode
         loop = asyncio.get_running_loop()
         deadline = loop.time() + timeout_s
@@ -485,6 +485,32 @@ class Vehicle:
             except NotReady:
                 await self.set_mode(guided)
         self.commanding = True
+
+    async def _start_takeoff(self, here: np.ndarray, alt_m: float) -> None:
+        if self.dialect.is_px4:
+            self.set_setpoint(here, alt_m)
+            self.commanding = True
+            await asyncio.sleep(1.2 / self.time_scale)
+            if self.setpoints_sent == 0:
+                raise NotReady("PX4 takeoff needs the setpoint stream running")
+            await self.arm()
+            await self.set_mode(self.dialect.guided_mode)
+            if not self.state.armed:
+                raise NotReady("the vehicle disarmed before OFFBOARD was entered")
+        else:
+            await self.set_mode(self.dialect.guided_mode)
+            await self.arm()
+            await self.command(mav2.MAV_CMD_NAV_TAKEOFF, p7=float(alt_m))
+            self.set_setpoint(here, alt_m)
+
+    async def _disarmed_on_ground(self) -> bool:
+        """After a refused takeoff step: did the vehicle disarm itself, still on the ground? Waits for
+        the HEARTBEAT that would show it (1 Hz, so up to ~2 s of vehicle time)."""
+        try:
+            await self.wait_until(lambda: not self.state.armed, 2.5 / self.time_scale, "disarmed")
+        except NotReady:
+            return False
+        return self.altitude_m() < 1.0
 
     def _outage_recent(self, window_s: float = 5.0) -> bool:
         """A gap in the vehicle's traffic or our setpoint stream ended within ``window_s`` vehicle seconds."""

@@ -159,3 +159,15 @@ async def test_px4_refusal_reason_arrives_as_an_event(map1):
     res = await run_demo(map1, "px4", speedup("px4"), mission_cfg=cfg("px4"), vehicle_overrides={"reject_arm": True})
     assert res.flight.exit_code == EXIT_REJECTED
     assert "Arming denied" in res.flight.reason, res.flight.reason
+
+
+async def test_takeoff_survives_the_vehicle_disarming_itself_during_an_outage(map1):
+    """An outage right after arming outlasts ArduCopter's DISARM_DELAY: the NAV_TAKEOFF that gets
+    through is refused (disarmed) — the companion arms again instead of giving up."""
+    async def outage_after_arming(v):
+        await v.wait_until(lambda s: s.armed, 30)
+        v.start_outage(2.5)
+
+    res = await run_demo(map1, "ardupilot", speedup("ardupilot"), mission_cfg=cfg("ardupilot"),
+                         vehicle_overrides={"params": {"DISARM_DELAY": 1.0}}, during=outage_after_arming)
+    assert res.exit_code == EXIT_OK, res.flight.reason
