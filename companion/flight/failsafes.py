@@ -121,10 +121,14 @@ class TakeoverWatch:
 
     def after_outage(self) -> float | None:
         """Length (vehicle s) of a gap in the vehicle's traffic or our setpoint stream that ended
-        within ``outage_window_s``, or None."""
+        within ``outage_window_s`` — or 0 when the vehicle itself said a link-loss failsafe fired
+        then (a gap only it saw: a stall on its side) — else None."""
         v = self.vehicle
         now = time.monotonic()
         best = None
+        said = getattr(v, "last_failsafe_text", None)
+        if said is not None and (now - said) * v.time_scale <= self.cfg.outage_window_s:
+            best = 0.0  # the vehicle said its link-loss failsafe fired: a gap it saw, however short for us
         for gap in (v.state.last_outage, v.last_stream_gap):
             if gap is not None and (now - gap[1]) * v.time_scale <= self.cfg.outage_window_s:
                 length = (gap[1] - gap[0]) * v.time_scale

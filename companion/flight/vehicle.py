@@ -28,6 +28,7 @@ import asyncio
 import collections
 import logging
 import math
+import re
 import time
 from dataclasses import dataclass, field
 from typing import Literal
@@ -51,6 +52,9 @@ LANDED_ON_GROUND = mav2.MAV_LANDED_STATE_ON_GROUND
 #: A silence from the vehicle at least this long (vehicle seconds) is an outage: telemetry streams at
 #: >= 10 Hz, so even 30 % loss leaves gaps well below it.
 OUTAGE_GAP_S = 0.7
+#: What autopilots say when a link-loss failsafe fires (PX4 "Failsafe: offboard signal lost" / "no
+#: datalink", ArduPilot "GCS Failsafe"); "... Cleared" / "regained" are not matched.
+FAILSAFE_TEXT = re.compile(r"failsafe(?!.*clear)|signal lost|no datalink", re.IGNORECASE)
 #: Takeoff sequences tried when the vehicle disarms itself on the ground before the climb starts.
 TAKEOFF_ATTEMPTS = 3
 
@@ -134,7 +138,11 @@ class Vehicle:
         #: Whether the position estimate may be planned from (GPS/EKF health, jumps).
         self.trust = PositionTrust(trust)
         self._await_hb_after_outage = False
+        #: When the vehicle last said one of its link-loss failsafes fired ("Failsafe: offboard signal
+        #: lost", "GCS Failsafe" ...), monotonic s — its own word that a mode change is the link's doing.
+        self.last_failsafe_text: float | None = None
         self._remove = link.add_listener(self._on_message)
+        self._remove_text = link.add_text_listener(self._on_text)
 
     # ------------------------------------------------------------------ telemetry
     def vehicle_time_s(self, monotonic_s: float | None = None) -> float:
@@ -192,6 +200,12 @@ class Vehicle:
             text = m.text if isinstance(m.text, str) else bytes(m.text).decode("utf-8", "replace")
             s.statustexts.append((now, m.severity, text.rstrip("\x00")))
             log.info("vehicle: %s", text)
+
+    def _on_text(self, vt) -> None:
+        if self.target is not None and (vt.src_system, vt.src_component) != self.target:
+            return
+        if FAILSAFE_TEXT.search(vt.text):
+            self.last_failsafe_text = vt.monotonic_s
 
     def latest_statustext(self, since_monotonic: float = 0.0) -> str:
         """The newest reason the vehicle gave since ``since_monotonic``: a STATUSTEXT or, from PX4 (which
@@ -515,6 +529,8 @@ class Vehicle:
     def _outage_recent(self, window_s: float = 5.0) -> bool:
         """A gap in the vehicle's traffic or our setpoint stream ended within ``window_s`` vehicle seconds."""
         now = time.monotonic()
+        if self.last_failsafe_text is not None and (now - self.last_failsafe_text) * self.time_scale <= window_s:
+            return True
         return any(g is not None and (now - g[1]) * self.time_scale <= window_s
                    for g in (self.state.last_outage, self.last_stream_gap))
 
@@ -556,3 +572,4 @@ class Vehicle:
 
     def close(self) -> None:
         self._remove()
+        self._remove_text()

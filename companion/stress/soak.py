@@ -238,7 +238,9 @@ async def _fly_child(draw: FlightDraw, speedup: float, workdir: Path) -> dict:
     path = write_map(draw, workdir)
     mcfg = MissionConfig(alt_m=10.0, planner=planner_config(margin=draw.margin_m), seed=draw.planner_seed,
                          status=False, failsafe=FailsafeConfig(), time_scale=speedup)
-    vo: dict = {"loss": draw.loss, "latency_ms": draw.latency_ms, "outage": draw.outage,
+    # The draw's latency is the network's, in the vehicle's time: the mock's latency is wall-clock,
+    # so at speedup X it gets latency / X (200 ms at x15 would otherwise be 3 s of vehicle time).
+    vo: dict = {"loss": draw.loss, "latency_ms": draw.latency_ms / speedup, "outage": draw.outage,
                 "gps_glitch_at_s": draw.gps_glitch_at_s, "seed": draw.vehicle_seed}
     fo: dict = {}
     if draw.signing:

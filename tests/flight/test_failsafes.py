@@ -90,3 +90,13 @@ def test_ardupilot_failsafe_after_a_gap_stops_commanding():
     w.armed = True
     w.on_message(_hb(ARDUPILOT, "RTL"))
     assert w.failsafe_mode == "RTL" and not v.commanding and w.mode_seen is None
+
+
+def test_the_vehicle_saying_its_failsafe_fired_is_a_link_event_even_without_a_gap_we_saw():
+    """A stall on the vehicle's side: PX4 says "Failsafe: offboard signal lost" and leaves OFFBOARD."""
+    v = _FakeVehicle(PX4)
+    v.last_failsafe_text = time.monotonic()
+    w = TakeoverWatch(v, FailsafeConfig())
+    w.armed = True
+    w.on_message(_hb(PX4, "AUTO.RTL"))
+    assert w.failsafe_mode == "AUTO.RTL" and w.mode_seen is None
