@@ -12,16 +12,35 @@ from typing import Optional
 
 import typer
 
+# rich_markup_mode=None: click's plain help, which wraps every option's text to the terminal
+# (COLUMNS) instead of rich's option table, which cuts long option names with "…" at 80 columns.
 app = typer.Typer(
     add_completion=False,
     no_args_is_help=True,
     pretty_exceptions_enable=False,
+    rich_markup_mode=None,
     help="Fly a drone around no-fly zones with the region-limited cABC planner (Sinkevych et al., ACPS 2024).",
 )
-fences_app = typer.Typer(no_args_is_help=True, help="Inspect and convert fence files.")
+fences_app = typer.Typer(no_args_is_help=True, rich_markup_mode=None, help="Inspect, convert, upload and download fence files.")
 app.add_typer(fences_app, name="fences")
 
 EXIT_BAD_INPUT = 2
+
+
+def _version_callback(value: bool) -> None:
+    if value:
+        from companion import __version__
+
+        print(f"beeline {__version__}")
+        raise typer.Exit(0)
+
+
+@app.callback()
+def _app_options(
+    version: bool = typer.Option(False, "--version", callback=_version_callback, is_eager=True,
+                                 help="Print the version (the installed package's) and exit."),
+) -> None:
+    """Fly a drone around no-fly zones with the region-limited cABC planner (Sinkevych et al., ACPS 2024)."""
 
 
 def _shipped(path: str) -> str:
@@ -48,7 +67,7 @@ def plan(
     start: Optional[str] = typer.Option(None, help="Start: X,Y metres (local frame) or LAT,LON (geographic files). Prefix ne: or ll: to force. Default: the file's start."),
     goal: Optional[str] = typer.Option(None, help="Goal, same forms as --start. Default: the file's goal."),
     weights: str = typer.Option("1.0,0.2,0.03", help="w1,w2,w3 of Φ = w1·f1 + w2·f2 + w3·f3 (eq. 4)."),
-    profile: str = typer.Option("paper", help="paper (points checked, eq. 6), safe (segments checked too), memory (safe + revisit penalty over remembered regions) or guided (safe + cost-to-go over the known obstacles)."),
+    profile: str = typer.Option("guided", help="guided (the default: safe + cost-to-go over the known obstacles), memory (safe + revisit penalty over remembered regions), safe (segments checked too) or paper (points checked only, eq. 6: the paper's method, for the reproduction). Whatever the profile, a path crossing a zone is never written to --out."),
     sensing: str = typer.Option("region", help="region: obstacles become known when they enter the sensing square (the paper); known: every fence known in advance."),
     shortcut: Optional[bool] = typer.Option(None, "--shortcut/--no-shortcut", help="Remove needless turns from the finished path, keeping every segment clear of the inflated zones. Default: on for every profile but paper."),
     region: float = typer.Option(10.0, help="Side of the square sensing region R_k, metres."),
@@ -58,14 +77,15 @@ def plan(
     margin: float = typer.Option(0.0, help="Safety margin inflating every zone, metres."),
     distance: str = typer.Option("ray", help="f2 distance: ray (the paper's four rays) or exact."),
     seed: int = typer.Option(0, help="Seed of the numpy Generator."),
-    out: Optional[str] = typer.Option(None, help="Write the path as a mission: FILE.plan, FILE.waypoints or FILE.geojson."),
-    alt: float = typer.Option(10.0, help="Mission altitude above home for --out, metres."),
+    out: Optional[str] = typer.Option(None, help="Write the path as a mission: FILE.plan, FILE.waypoints (its fences go to FILE.fence.waypoints) or FILE.geojson, with the zones and the operating area as the inclusion fence. Never written when a segment crosses a zone (exit 1)."),
+    alt: Optional[float] = typer.Option(None, help="Mission altitude above home for --out, metres. Default: the input mission's own altitudes, else 10."),
     plot: Optional[str] = typer.Option(None, help="Draw obstacles, margins, sensing squares and the path to FILE.png."),
     format: str = typer.Option("text", "--format", help="text or json (one JSON object on stdout)."),
 ) -> None:
     """Plan a whole path offline with the region-limited cABC agent.
 
-    Exit 0 when the goal was reached, 1 when the agent gave up, 2 on bad input."""
+    Exit 0 when the goal was reached by a path clear of every zone, 1 when the agent gave up or
+    a segment crosses a zone (nothing written), 2 on bad input."""
     from companion.planning.offline import PlanRequest, run_plan
 
     if format not in ("text", "json"):
@@ -115,22 +135,103 @@ def fences_show(
         print(f"wrote {plot}")
 
 
+def _origin_option(text: Optional[str]):
+    """``--origin LAT,LON[,ALT]`` as a LocalFrame (None when not given); bad input exits 2."""
+    import math
+
+    from companion.geo.frames import LocalFrame
+
+    if text is None:
+        return None
+    try:
+        vals = [float(v) for v in text.split(",")]
+    except ValueError:
+        vals = []
+    if len(vals) not in (2, 3) or not all(math.isfinite(v) for v in vals):
+        _fail(f"--origin: expected LAT,LON or LAT,LON,ALT (degrees, metres), got {text!r}")
+    if not (-90 <= vals[0] <= 90 and -180 <= vals[1] <= 180):
+        _fail(f"--origin: {text!r} is not a valid LAT,LON")
+    return LocalFrame(vals[0], vals[1], vals[2] if len(vals) == 3 else 0.0)
+
+
+def _is_local_scenario(path: str) -> bool:
+    from companion.geo.formats import scenario as _scenario
+    from companion.geo.formats._common import load_json, read_text
+
+    text = read_text(path)
+    if not text.lstrip().startswith("{"):
+        return False
+    return _scenario.looks_like_scenario(load_json(path, text, "JSON"))
+
+
 @fences_app.command("convert")
 def fences_convert(
-    src: str = typer.Argument(..., help="Input fence file."),
-    dst: str = typer.Argument(..., help="Output: .geojson, .plan, .waypoints, .poly or .json (scenario)."),
+    src: str = typer.Argument(..., help="Input fence, scenario or mission file."),
+    dst: str = typer.Argument(..., help="Output: .geojson, .plan, .waypoints (a mission beside it goes to DST.mission.waypoints), .poly or .json (scenario)."),
+    origin: Optional[str] = typer.Option(None, help="LAT,LON[,ALT]: place a local scenario on the Earth (replaces its own 'origin'); for a geographic file, the local frame's origin (the planned home written)."),
 ) -> None:
-    """Convert a fence file to another format (geographic formats need an origin)."""
+    """Convert a fence file to another format, keeping mission waypoints and their altitudes
+    where the format can hold them; prints one line per kind of thing it drops."""
+    from dataclasses import replace
+
     from companion.errors import BeelineError
     from companion.fileio import check_output_path
-    from companion.geo.formats import load_fences, save_fences
+    from companion.geo.formats import load_fences, load_mission
+    from companion.geo.formats.convert import convert, siblings, write
 
+    frame = _origin_option(origin)
     try:
-        check_output_path(dst, "output")  # before reading: nothing is loaded for a path that cannot be written
-        save_fences(load_fences(_shipped(src)), dst)
+        for p in [dst, *siblings(dst)]:  # before reading: nothing is loaded for a path that cannot be written
+            check_output_path(p, "output")
+        path = _shipped(src)
+
+        def load(origin):
+            try:
+                return load_fences(path, origin)
+            except BeelineError as first:  # a mission-only file (a WPL mission) converts too
+                try:
+                    return load_mission(path, origin)
+                except BeelineError:
+                    raise first from None
+
+        if frame is not None and _is_local_scenario(path):
+            fs = replace(load(None), frame=frame)  # a local map is placed, not re-projected
+        else:
+            fs = load(frame)
+        conv = convert(fs, dst)
+        written = write(conv)
     except BeelineError as exc:
         _fail(str(exc))
-    print(f"wrote {dst}")
+    for line in conv.dropped + [f"note: {n}" for n in conv.notes]:
+        print(line, file=sys.stderr)
+    for w in written:
+        print(f"wrote {w}")
+
+
+@fences_app.command("upload")
+def fences_upload(
+    file: str = typer.Argument(..., help="Fence file to upload (any format `beeline fences show` reads)."),
+    connect: str = typer.Option(..., help="MAVLink connection: udpin:0.0.0.0:14550, udpout:HOST:PORT, tcp:HOST:PORT, /dev/ttyUSB0,57600."),
+    ready_timeout: float = typer.Option(20.0, help="Seconds to wait for the vehicle (heartbeat, position, home)."),
+    signing_key: Optional[str] = typer.Option(None, help="MAVLink 2 signing key: 64 hex digits or a passphrase."),
+) -> None:
+    """Upload a fence file as the vehicle's geofence (fitted to its capacity when it has less room)."""
+    from companion.flight.fence_cli import fences_upload_command
+
+    raise typer.Exit(fences_upload_command(_shipped(file), connect, ready_timeout, signing_key))
+
+
+@fences_app.command("download")
+def fences_download(
+    file: str = typer.Argument(..., help="File to write: .geojson, .plan, .waypoints, .poly or .json."),
+    connect: str = typer.Option(..., help="MAVLink connection: udpin:0.0.0.0:14550, udpout:HOST:PORT, tcp:HOST:PORT, /dev/ttyUSB0,57600."),
+    ready_timeout: float = typer.Option(20.0, help="Seconds to wait for the vehicle (heartbeat, position, home)."),
+    signing_key: Optional[str] = typer.Option(None, help="MAVLink 2 signing key: 64 hex digits or a passphrase."),
+) -> None:
+    """Download the vehicle's geofence and write it to FILE (the vehicle's origin anchors it)."""
+    from companion.flight.fence_cli import fences_download_command
+
+    raise typer.Exit(fences_download_command(file, connect, ready_timeout, signing_key))
 
 
 # ------------------------------------------------------------------------------ flight
@@ -173,6 +274,10 @@ def fly(
     target_system: Optional[int] = typer.Option(None, help="Fly only the autopilot with this MAVLink system id (default: the first heard, then only it)."),
     target_component: Optional[int] = typer.Option(None, help="... and this component id (default: the first autopilot component heard)."),
     signing_state: Optional[str] = typer.Option(None, help="File keeping the MAVLink 2 signing timestamps across restarts (replay protection); needs --signing-key."),
+    show_route: bool = typer.Option(False, help="Upload the planned route as the vehicle's mission, for the ground station to draw (never flown in AUTO)."),
+    tlog: Optional[str] = typer.Option(None, help="MAVLink telemetry log of all traffic (default with --log: beside it, FILE.tlog)."),
+    dry_run: bool = typer.Option(False, help="Connect, get the fences and the goal or mission, plan the whole route from the vehicle's position, print it; never arm. Exit 0 if a safe route exists."),
+    plot: Optional[str] = typer.Option(None, help="With --dry-run: draw the planned route over the fences to FILE.png."),
 ) -> None:
     """Fly a vehicle around its no-fly zones, streaming cABC setpoints (ArduPilot GUIDED / PX4 OFFBOARD)."""
     options = dict(locals())
@@ -217,10 +322,10 @@ def sim(ctx: typer.Context) -> None:
 
 @app.command()
 def plot(
-    log: str = typer.Argument(..., help="Flight log written by `beeline fly --log` or `beeline demo --log`."),
-    out: Optional[str] = typer.Option(None, help="PNG to write (default: LOG with .png)."),
+    log: str = typer.Argument(..., help="Flight log written by `beeline fly --log` or `beeline demo --log`: the JSON lines or the MAVLink .tlog."),
+    out: Optional[str] = typer.Option(None, help="PNG to write (default: LOG with .png; FILE.tlog.png for a .tlog)."),
 ) -> None:
-    """Draw a flight log: the flown track over the fences."""
+    """Draw a flight log (JSON lines or .tlog): the flown track and the setpoints over the fences."""
     from companion.flight.commands import plot_command
 
     raise typer.Exit(plot_command(log, out))

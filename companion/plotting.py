@@ -82,6 +82,22 @@ def draw_path(ax, path: np.ndarray, region_m: float | None = None, squares: int 
             ax.add_patch(Rectangle((c[1] - h, c[0] - h), region_m, region_m, fill=False, ec="#5d6d7e", ls=":", lw=1.0, zorder=3))
 
 
+CROSSING_COLOR = "#ff00ff"
+
+
+def draw_crossings(ax, segments, label: str = "crosses a zone") -> None:
+    """Segments ``[(a, b), ...]`` (local metres) that cross an inflated zone or leave the operating
+    area: a thick magenta line over the path (red would vanish on the red zones), each one labelled
+    "✗ k" at its middle, one legend entry for all."""
+    for k, (a, b) in enumerate(segments, start=1):
+        a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+        ax.plot([a[1], b[1]], [a[0], b[0]], "-", color=CROSSING_COLOR, lw=3.2, zorder=6,
+                label=f"{label} ({len(segments)})" if k == 1 else None)
+        m = 0.5 * (a + b)
+        ax.annotate(f"✗ {k}", (m[1], m[0]), color=CROSSING_COLOR, fontsize=8, fontweight="bold", zorder=7,
+                    xytext=(4, 4), textcoords="offset points")
+
+
 def finish(fig, ax, fs: FenceSet | None, out: str | Path, extra_points: np.ndarray | None = None) -> Path:
     import matplotlib.pyplot as plt
 
@@ -111,13 +127,18 @@ def plot_scenario(
     path: np.ndarray | None = None,
     region_m: float | None = None,
     title: str | None = None,
+    crossings=None,
 ) -> Path:
-    """Write a PNG of the fence set, its start/goal/waypoints and optionally a planned path."""
+    """Write a PNG of the fence set, its start/goal/waypoints and optionally a planned path;
+    ``crossings`` ``[(a, b), ...]``: the path's segments that cross a zone, marked (see
+    :func:`draw_crossings`; ``companion.planning.offline.path_crossings`` finds them)."""
     fig, ax = _figure(title)
     draw_fences(ax, fs, margin_m)
     draw_points(ax, fs.start_ne, fs.goal_ne, fs.waypoints_ne if len(fs.waypoints_ne) else None)
     if path is not None:
         draw_path(ax, path, region_m)
+    if crossings:
+        draw_crossings(ax, crossings)
     return finish(fig, ax, fs, out, extra_points=path)
 
 

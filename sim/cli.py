@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import json
 import logging
 import math
 import re
@@ -189,13 +190,15 @@ def build_parser(prog: str = "python -m sim") -> argparse.ArgumentParser:
                    help=f"instance number 0..{MAX_INSTANCE}: adds 10*N to the default --out port and to a "
                         "non-zero --listen port")
     p.add_argument("--sysid", type=_sysid, default=1, help="MAVLink system id 1..255 (default 1); compid is always 1")
-    p.add_argument("--home", type=_home, default=DEFAULT_HOME, metavar="LAT,LON,ALT,HDG",
-                   help="home = EKF origin: degrees, degrees, metres AMSL, heading degrees (default %(default)s)")
+    p.add_argument("--home", type=_home, default=None, metavar="LAT,LON,ALT,HDG",
+                   help="home = EKF origin: degrees, degrees, metres AMSL, heading degrees (default: the "
+                        f"--fences file's start when it has one, else {DEFAULT_HOME})")
     p.add_argument("--speedup", type=_speedup, default=1.0, metavar="K",
                    help="simulated time runs K times faster than the wall clock (default 1)")
     p.add_argument("--fences", metavar="FILE",
                    help="fence file: GeoJSON, QGC .plan, QGC WPL 110 (5001-5004), local_ned scenario JSON, "
-                        "or legacy 'lat lon' list; breaches are counted against it")
+                        "or legacy 'lat lon' list; breaches are counted against it. Without --home, home is "
+                        "the file's start (scenario JSON start, GeoJSON role=start Point, .plan planned home)")
     p.add_argument("--log", metavar="FILE.jsonl", help="write the true state (10 Hz simulated) and events here")
     p.add_argument("--loss", type=_prob, default=0.0, metavar="P", help="drop each datagram (both ways) with probability P")
     p.add_argument("--latency", type=_nonneg, default=0.0, metavar="MS", help="delay each datagram (both ways) by MS ms")
@@ -222,6 +225,8 @@ def build_parser(prog: str = "python -m sim") -> argparse.ArgumentParser:
 
 
 def config_from_args(ns: argparse.Namespace) -> VehicleConfig:
+    if ns.home is None:  # the fence file's start, so `sim --fences MAP` and `fly --fences MAP` agree
+        ns.home = _file_start(ns.fences) or DEFAULT_HOME
     offset = 10 * ns.instance
     if ns.out is None:
         port = 14540 if ns.dialect == "px4" else 14550
@@ -297,6 +302,53 @@ def _check_files(ns: argparse.Namespace) -> None:
         parent = Path(ns.log).resolve().parent
         if not parent.is_dir():
             raise ValueError(f"--log {ns.log}: directory {parent} does not exist")
+
+
+def _file_start(path: str | None) -> tuple[float, float, float, float] | None:
+    """The start a fence file names, as a home (lat, lon, alt AMSL, heading 0), or None when it names
+    none or cannot be read (a bad file is reported by `_check_files`): a local_ned scenario's
+    ``start`` (converted through its ``origin``), a GeoJSON Point with ``role: start`` (altitude:
+    the collection's ``origin`` or the default home's), a QGC .plan's ``plannedHomePosition``."""
+    if path is None:
+        return None
+    try:
+        p = Path(path)
+        if p.stat().st_size > MAX_FENCE_FILE_BYTES:
+            return None
+        data = json.loads(p.read_text(encoding="utf-8-sig"))
+    except (OSError, ValueError, UnicodeDecodeError, RecursionError):
+        return None
+    try:
+        alt0 = DEFAULT_HOME[2]
+        if not isinstance(data, dict):
+            return None
+        if data.get("frame") == "local_ned" and data.get("start") is not None and data.get("origin") is not None:
+            lat0, lon0, alt = (list(data["origin"]) + [alt0])[:3]
+            n, e = data["start"][:2]
+            lat, lon = Origin(float(lat0), float(lon0), float(alt)).to_latlon(float(n), float(e))
+            home = (lat, lon, float(alt), 0.0)
+        elif data.get("type") == "FeatureCollection":
+            alt = float((list(data.get("origin") or []) + [None, None, alt0])[2] or alt0)
+            pts = [f["geometry"]["coordinates"] for f in data.get("features") or []
+                   if str((f.get("properties") or {}).get("role", "")).lower() == "start"
+                   and (f.get("geometry") or {}).get("type") == "Point"]
+            if not pts:
+                return None
+            home = (float(pts[0][1]), float(pts[0][0]), alt, 0.0)
+        elif data.get("fileType") == "Plan":
+            php = (data.get("mission") or {}).get("plannedHomePosition")
+            if not php:
+                return None
+            lat, lon, alt = (list(php) + [alt0])[:3]
+            home = (float(lat), float(lon), float(alt if alt is not None else alt0), 0.0)
+        else:
+            return None
+    except (KeyError, TypeError, ValueError, IndexError):
+        return None
+    lat, lon, alt, _ = home
+    if not (all(math.isfinite(x) for x in home) and -90 <= lat <= 90 and -180 <= lon <= 180):
+        return None
+    return home
 
 
 async def _serve(cfg: VehicleConfig) -> None:

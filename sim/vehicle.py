@@ -1713,6 +1713,15 @@ class MockVehicle:
             health &= ~SENSOR_PREARM
         if self.faults.gps_glitching(self._sim_time_s):
             health &= ~SENSOR_GPS
+        # MAV_SYS_STATUS_GEOFENCE as ArduPilot sets it (GCS_MAVLink, AC_Fence::sys_status_*): present
+        # when a fence is loaded, enabled when it acts, healthy unless breached — set even with no
+        # fence, so a GCS (MAVProxy's fence module) does not announce "fence breach" on connect
+        if self.fence.zones:
+            present |= M.MAV_SYS_STATUS_GEOFENCE
+            if self._fence_action_enabled():
+                enabled |= M.MAV_SYS_STATUS_GEOFENCE
+        if not self.fence.breached:
+            health |= M.MAV_SYS_STATUS_GEOFENCE
         volts = self._battery_mv()
         return self._mav.sys_status_encode(present, enabled, health, 250, volts, 1000 if self._armed else 50,
                                            int(self._battery_pct), 0, 0, 0, 0, 0, 0)

@@ -167,8 +167,11 @@ def _pyplot():
 
 def plot_paths(scenario, panels: Sequence[tuple[str, np.ndarray, bool]], out: str | Path, title: str = "") -> Path:
     """One panel per row: its best path (K, 2) over the map, start and goal. ``panels`` holds
-    (label, path, success); a failed path is drawn dashed and red."""
+    (label, path, success); a failed path is drawn dashed and red. Segments that cross a zone
+    or leave the map (the ``paper`` profile checks points only, as the paper does) are marked
+    in magenta and counted in the panel's title."""
     from companion import plotting
+    from companion.planning.offline import path_crossings
 
     plt = _pyplot()
     n = max(1, len(panels))
@@ -183,6 +186,10 @@ def plot_paths(scenario, panels: Sequence[tuple[str, np.ndarray, bool]], out: st
                            label="best path" if ok else "no arrival (nearest end)")
         if not ok:
             ax.lines[-2].set_linestyle("--")
+        crossings = path_crossings(scenario.fences, scenario.obstacles, path) if len(path) > 1 else []
+        if crossings:
+            plotting.draw_crossings(ax, [(c.a, c.b) for c in crossings])
+            label = f"{label}\n{len(crossings)} segment(s) cross a zone"
         if scenario.bounds is not None:
             b = scenario.bounds
             ax.set_xlim(b[1] - 2, b[3] + 2)

@@ -4,12 +4,16 @@
 ``fly_async`` is the async core of ``beeline fly``: open the link, wait for the vehicle, choose
 the local origin (EKF origin from GPS_GLOBAL_ORIGIN, else HOME_POSITION — logged), get the
 fences (file or the vehicle's fence download) and the legs (a goal, a mission file or the
-vehicle's mission), and fly them with :class:`MissionRunner`.
+vehicle's mission), and fly them with :class:`MissionRunner`. With a log it also writes the
+MAVLink ``.tlog`` of all traffic beside it (:mod:`companion.flight.tlog`); ``show_route`` uploads
+the planned route as the vehicle's mission for the ground station to draw (never flown in AUTO,
+:mod:`companion.flight.gcs`).
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 import math
 import sys
@@ -67,6 +71,14 @@ class FlyOptions:
     target_component: int | None = None
     #: Where the signing timestamps are kept across restarts (replay protection); None = not kept.
     signing_state: str | None = None
+    #: The MAVLink telemetry log (all frames both ways); None = beside ``log_path`` (FILE.tlog), or
+    #: none without a log.
+    tlog_path: str | None = None
+    #: Upload the planned route as the vehicle's MISSION for display (the GCS draws it; never AUTO).
+    show_route: bool = False
+    #: ``--dry-run``: connect, get the fences and the legs, plan the whole route offline from the
+    #: vehicle's position (:func:`dry_run_plan`), return; never arm, upload or stream a setpoint.
+    dry_run: bool = False
 
 
 def parse_pair(text: str | None, what: str) -> tuple[float, float] | None:
@@ -189,13 +201,23 @@ async def fly_async(opts: FlyOptions, fences: FenceSet | None = None, on_ready: 
                           target_system=opts.target_system, target_component=opts.target_component,
                           signing_state_path=opts.signing_state,
                           heartbeat_hz=min(1.0 * scale, 20.0))
-    with FlightLog(opts.log_path) as flog:
+    from companion.flight.flightlog import check_log_path
+    from companion.flight.tlog import Tlog, tlog_path_for
+
+    tpath = opts.tlog_path or (None if opts.log_path is None else str(tlog_path_for(opts.log_path)))
+    # both names checked first: when either cannot be created, nothing is written
+    for path, option in ((opts.log_path, "--log"), (tpath, "--tlog")):
+        if path is not None:
+            check_log_path(path, option=option)
+    with (Tlog(tpath) if tpath is not None else contextlib.nullcontext()) as tlog, FlightLog(opts.log_path) as flog:
         def ended(err: FlightError) -> MissionResult:
             r = MissionResult(reason=str(err), exit_code=err.exit_code, error=err)
             flog.write("end", **r.summary(), exit_code=err.exit_code)
             return r
 
         async with open_link(link_cfg) as link:
+            if tlog is not None:
+                link.add_frame_tap(tlog.tap)
             # 1 s per attempt in vehicle time, but never below 0.5 s of wall time: the network's
             # latency does not speed up with the mock (a 150 ms link needs 300 ms for an ACK).
             # 9 attempts: at 30 % loss each way a command still gets through 99.8 % of the time.
@@ -213,6 +235,11 @@ async def fly_async(opts: FlyOptions, fences: FenceSet | None = None, on_ready: 
                 try:
                     fs = await _fences(opts, vehicle, fences)
                     legs, alts = await _legs(opts, vehicle, fs)
+                    if opts.dry_run:  # plan only: nothing is armed, uploaded or streamed
+                        r = dry_run_plan(opts, vehicle, fs, legs, flog)
+                        if on_ready:
+                            on_ready(vehicle)
+                        return r
                     fs = await _upload_fences(opts, vehicle, fs, legs, flog)
                 except FlightError as err:
                     r = ended(err)
@@ -223,9 +250,106 @@ async def fly_async(opts: FlyOptions, fences: FenceSet | None = None, on_ready: 
                 runner = MissionRunner(vehicle, fs, legs, opts.mission_cfg, flog, leg_alts_m=alts)
                 if running is not None:
                     running["runner"] = runner
+                if opts.show_route:
+                    await _show_route(runner, flog)
                 return await runner.run()
             finally:
                 vehicle.close()
+
+
+@dataclass(slots=True)
+class DryRunResult(MissionResult):
+    """What ``fly --dry-run`` planned: ``route_ne`` (K, 2) from the vehicle's position through every
+    leg (local frame of the vehicle), ``fences`` in that frame, the ``plan`` (PlanResult)."""
+
+    route_ne: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    fences: FenceSet | None = None
+    plan: object = None
+    frame: object = None
+    margin_m: float = 0.0
+
+
+def dry_run_plan(opts: FlyOptions, vehicle: Vehicle, fs: FenceSet, legs: np.ndarray, flog: FlightLog) -> DryRunResult:
+    """Plan the whole route offline from the vehicle's measured position through ``legs`` with the
+    flight's planner config (its margin, profile, sensing and seed), shortcut, and checked like
+    every exported path: exit 0 when it arrives with no segment crossing an inflated zone or
+    leaving the area, 1 otherwise; a start or leg inside a zone / outside the area raises
+    ScenarioError (exit 2, one line), as the flight would."""
+    from companion.errors import ScenarioError
+    from companion.geo.obstacles import ObstacleSet
+    from companion.planning.offline import path_crossings, plan_legs
+    from companion.planning.planner import check_scenario
+
+    cfg = opts.mission_cfg
+    start = np.asarray(vehicle.position_ne(), dtype=float).reshape(2)
+    legs = np.asarray(legs, dtype=float).reshape(-1, 2)
+    obstacles = ObstacleSet.from_fences(fs, margin_m=cfg.margin_m)
+    raw = ObstacleSet.from_fences(fs, margin_m=0.0)
+    # the flight's own checks (MissionRunner.check): the vehicle against the raw zones, legs against the inflated
+    try:
+        check_scenario(raw, start, start, fs.bounds)
+    except ScenarioError as exc:
+        raise ScenarioError(f"{exc}: the vehicle is at ({start[0]:.1f}, {start[1]:.1f}) m from its origin "
+                            "— wrong fence file, or wrong home?") from None
+    for i, leg in enumerate(legs):
+        try:
+            check_scenario(obstacles, leg, leg, fs.bounds)
+        except ScenarioError as exc:
+            raise ScenarioError(f"leg {i + 1} of {len(legs)}: {str(exc).replace('start ', 'waypoint ', 1)}") from None
+    stops = np.vstack([start[None], legs])
+    plan = plan_legs(obstacles, stops, cfg.planner, np.random.default_rng(cfg.seed), fs.bounds, shortcut=True)
+    crossings = path_crossings(fs, obstacles, plan.path)
+    ok = plan.success and not crossings
+    reason = (f"dry run: route planned, {len(plan.path) - 1} segments, {plan.length_m:.1f} m" if ok else
+              f"dry run: no safe route: {crossings[0].describe() if crossings else plan.reason}")
+    flog.write("event", event="dry_run", ok=ok, route_ne=np.round(plan.path, 3).tolist(), length_m=plan.length_m,
+               reason=reason)
+    return DryRunResult(reached=False, legs=len(legs), legs_reached=0, reason=reason, exit_code=0 if ok else 1,
+                        path_length_m=float(plan.length_m), dialect=vehicle.dialect.name,
+                        origin_source=vehicle.origin_source, time_scale=cfg.time_scale, planner_mode="dry run",
+                        route_ne=plan.path, fences=fs, plan=plan, frame=vehicle.frame, margin_m=cfg.margin_m)
+
+
+def print_dry_run(result: DryRunResult, plot: str | None = None, file=None) -> None:
+    """``fly --dry-run``'s output: one line per route point (N, E metres and LAT, LON) and the
+    verdict; with ``plot`` the route over the fences (margins drawn) to a PNG."""
+    out = file or sys.stdout
+    frame = result.frame
+    route = np.asarray(result.route_ne, dtype=float).reshape(-1, 2)
+    print(f"{result.reason} (from the vehicle's position through {result.legs} leg(s); nothing armed)", file=out)
+    if len(route) and frame is not None:
+        lat, lon = frame.to_geodetic(route)
+    else:
+        lat = lon = [float("nan")] * len(route)
+    for i, (p, la, lo) in enumerate(zip(route, lat, lon)):
+        print(f"  {i:3d}  N {p[0]:8.2f}  E {p[1]:8.2f}   {float(la):.7f}, {float(lo):.7f}", file=out)
+    if plot and result.fences is not None:
+        from companion.plotting import plot_scenario
+
+        plot_scenario(result.fences, plot, margin_m=result.margin_m, path=route,
+                      title=f"beeline fly --dry-run: {result.reason}")
+        print(f"wrote {plot}", file=out)
+
+
+async def _show_route(runner: MissionRunner, flog: FlightLog) -> None:
+    """``--show-route``: upload the planned route as the vehicle's MISSION (display only: the
+    companion never switches to AUTO). A route that cannot be planned or uploaded is a warning:
+    the flight does not depend on it."""
+    from companion.flight.gcs import INFO, WARNING, upload_route
+
+    v = runner.vehicle
+    try:
+        items = await upload_route(v, runner.obstacles, runner.legs, runner.leg_alts_m, runner.bounds)
+    except (ValueError, BeelineError, LinkError) as exc:
+        log.warning("--show-route: the route was not uploaded: %s", exc)
+        flog.write("event", event="route_not_shown", reason=str(exc))
+        runner.gcs.say(WARNING, "route not shown")
+        return
+    n = sum(1 for it in items if it.seq > 0 or v.dialect.name != "ardupilot")
+    log.info("--show-route: the planned route (%d waypoints) is the vehicle's mission, for display only", n)
+    flog.write("event", event="route_shown", waypoints=n,
+               route_latlon=[[it.lat_e7 / 1e7, it.lon_e7 / 1e7] for it in items])
+    runner.gcs.say(INFO, f"route shown: {n} waypoints (display only)")
 
 
 # ---------------------------------------------------------------------------- CLI-facing functions
@@ -306,8 +430,13 @@ def fly_command(
     target_system: int | None = None,
     target_component: int | None = None,
     signing_state: str | None = None,
+    show_route: bool = False,
+    tlog: str | None = None,
+    dry_run: bool = False,
+    plot: str | None = None,
 ) -> int:
-    """``beeline fly``: returns the exit code (0 = every leg reached).
+    """``beeline fly``: returns the exit code (0 = every leg reached; with ``dry_run``, 0 = a safe
+    route exists: nothing is armed, and ``plot`` draws the route to a PNG).
 
     Every input is checked before anything connects (companion/flight/fly_input.py): exit 2 and
     one line naming the option. ``--log FILE`` never replaces an existing FILE unless
@@ -333,6 +462,15 @@ def fly_command(
         fly_input.check_goal_ne(parse_pair(goal_ne, "--goal-ne"))
         if log is not None:
             check_log_path(log, overwrite=overwrite_log)
+        if show_route and mission_from_vehicle:
+            raise BeelineError("--show-route replaces the vehicle's mission: not with --mission-from-vehicle")
+        from companion.flight.tlog import tlog_path_for
+
+        tlog_file = tlog if tlog is not None else (None if log is None else str(tlog_path_for(log)))
+        if tlog_file is not None:
+            if log is not None and os.path.abspath(tlog_file) == os.path.abspath(log):
+                raise BeelineError(f"--tlog {tlog_file}: the same file as --log")
+            check_log_path(tlog_file, overwrite=overwrite_log, option="--tlog")
         pcfg = planner_config(profile, bees, iters, max_steps, region, weights, distance, margin, sensing=sensing)
         mcfg = MissionConfig(
             alt_m=alt, rate_hz=rate, acceptance_m=acceptance, then=then, planner=pcfg, seed=seed,  # type: ignore[arg-type]
@@ -346,7 +484,7 @@ def fly_command(
             signing_key=None if signing_key is None else signing_key_from_text(signing_key),
             setpoint_frame=setpoint_frame, sysid=sysid, upload_fences=upload_fences, ready_timeout_s=ready_timeout,
             allow_no_fences=allow_no_fences, target_system=target_system, target_component=target_component,
-            signing_state=signing_state,
+            signing_state=signing_state, tlog_path=tlog_file, show_route=show_route, dry_run=dry_run,
         )
         for name, v in (("--target-system", target_system), ("--target-component", target_component)):
             if v is not None and not 1 <= v <= 255:
@@ -357,9 +495,18 @@ def fly_command(
             from companion.fileio import check_output_path
 
             check_output_path(signing_state, "--signing-state")
+        if plot is not None:
+            if not dry_run:
+                raise BeelineError("--plot applies to --dry-run only (`beeline plot LOG` draws a flight)")
+            if not plot.lower().endswith(".png"):
+                raise BeelineError(f"--plot {plot}: use a .png file")
+            from companion.fileio import check_output_path
+
+            check_output_path(plot, "--plot")
         fly_input.check_files(fences, mission)  # last: reading a file is the slowest check
-        if log is not None and overwrite_log and os.path.lexists(log):
-            os.unlink(log)  # asked for: the flight log opens (exclusively) right after this
+        for path in (log, tlog_file):
+            if path is not None and overwrite_log and os.path.lexists(path):
+                os.unlink(path)  # asked for: the flight log opens (exclusively) right after this
     except (BeelineError, ValueError, OSError) as exc:
         print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -377,6 +524,11 @@ def fly_command(
             raise err from group
         print(f"error: {' '.join(str(err).split())}", file=sys.stderr)
         return getattr(err, "exit_code", EXIT_BAD_INPUT)
+    if isinstance(result, DryRunResult):
+        print_dry_run(result, plot)
+        if code:
+            print(f"error: {result.reason}", file=sys.stderr)
+        return code
     if result is not None:
         if result.error is not None and code != EXIT_INTERRUPTED:
             print(f"error: {result.reason}", file=sys.stderr)
@@ -385,7 +537,7 @@ def fly_command(
 
 
 def plot_command(log: str, out: str | None = None) -> int:
-    """``beeline plot LOG.jsonl [--out PNG]``."""
+    """``beeline plot LOG.jsonl|LOG.tlog [--out PNG]``."""
     try:
         path = plot_log(log, out)
     except (OSError, ValueError, KeyError) as exc:

@@ -348,6 +348,9 @@ def validate_demo(map: str, dialect: str, speedup: str | float, out: str | None,
         check_output_path(out, "--out")
     if log is not None:
         check_log_path(log)  # its directory must exist, and an existing log is never replaced
+        from companion.flight.tlog import tlog_path_for
+
+        check_log_path(tlog_path_for(log), option="--log's telemetry log")  # FILE.tlog is written beside it
     if not Path(map).is_file():
         raise BeelineError(f"--map {map}: no such file")
     try:

@@ -191,7 +191,12 @@ def plot_track(zones: list[dict], track_ne: np.ndarray, out: str | Path, *, marg
 
 
 def plot_log(path: str | Path, out: str | Path | None = None) -> Path:
-    """Draw a flight log written by ``beeline fly`` / ``beeline demo``; returns the PNG path."""
+    """Draw a flight log written by ``beeline fly`` / ``beeline demo`` — the JSON lines or the
+    MAVLink ``.tlog`` (:func:`plot_tlog`); returns the PNG path."""
+    from companion.flight.tlog import is_tlog
+
+    if is_tlog(path):
+        return plot_tlog(path, out)
     recs = read_log(path)
     start = next((r for r in recs if r["kind"] == "start"), None)
     if start is None:
@@ -205,3 +210,84 @@ def plot_log(path: str | Path, out: str | Path | None = None) -> Path:
     out = Path(out) if out is not None else Path(path).with_suffix(".png")
     return plot_track(start.get("zones", []), track, out, margin_m=start.get("margin_m", 0.0), targets_ne=targets,
                       legs_ne=legs, title=title)
+
+
+#: The companion's setpoint messages and the vehicle's position messages a ``.tlog`` is drawn from.
+_TLOG_TYPES = {"LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "GPS_GLOBAL_ORIGIN", "HOME_POSITION", "HEARTBEAT",
+               "SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT", "MISSION_ITEM_INT"}
+
+
+def tlog_track(path: str | Path) -> dict:
+    """What :func:`plot_tlog` draws, from any MAVLink ``.tlog`` (Beeline's, MAVProxy's, QGC's):
+    ``track_ne`` (K, 2) — the autopilot's LOCAL_POSITION_NED, else its GLOBAL_POSITION_INT in the
+    frame of GPS_GLOBAL_ORIGIN (else HOME_POSITION, else the first position); ``targets_ne`` (S, 2)
+    — every SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT sent; ``zones`` — the fence items
+    (MISSION_ITEM_INT of the fence type) seen, as in a JSON log's ``start``; ``frame``."""
+    from companion.flight.tlog import read_tlog
+    from companion.geo.frames import LocalFrame
+
+    msgs = read_tlog(path, _TLOG_TYPES)
+    if not msgs:
+        raise ValueError(f"{path}: no MAVLink messages: not a telemetry log")
+    autopilot = next(((m.get_srcSystem(), m.get_srcComponent()) for m in msgs if m.get_type() == "HEARTBEAT"
+                      and m.autopilot != 8 and m.type not in (6, 18)), None)  # INVALID autopilot, GCS, onboard
+
+    def from_vehicle(m) -> bool:
+        return autopilot is None or (m.get_srcSystem(), m.get_srcComponent()) == autopilot
+
+    origin = next((m for m in msgs if m.get_type() == "GPS_GLOBAL_ORIGIN" and from_vehicle(m)), None)
+    origin = origin or next((m for m in msgs if m.get_type() == "HOME_POSITION" and from_vehicle(m)), None)
+    if origin is not None:
+        frame = LocalFrame(origin.latitude / 1e7, origin.longitude / 1e7, origin.altitude / 1e3)
+    else:
+        g = next((m for m in msgs if m.get_type() == "GLOBAL_POSITION_INT" and from_vehicle(m)), None)
+        frame = LocalFrame(g.lat / 1e7, g.lon / 1e7, g.alt / 1e3) if g is not None else None
+    local = np.array([(m.x, m.y) for m in msgs if m.get_type() == "LOCAL_POSITION_NED" and from_vehicle(m)],
+                     dtype=float).reshape(-1, 2)
+    if len(local) or frame is None:
+        track = local
+    else:
+        ll = np.array([(m.lat / 1e7, m.lon / 1e7) for m in msgs if m.get_type() == "GLOBAL_POSITION_INT"
+                       and from_vehicle(m)], dtype=float).reshape(-1, 2)
+        track = frame.to_local(ll[:, 0], ll[:, 1]) if len(ll) else np.zeros((0, 2))
+    targets = []
+    for m in msgs:
+        t = m.get_type()
+        if t == "SET_POSITION_TARGET_LOCAL_NED":
+            targets.append((m.x, m.y))
+        elif t == "SET_POSITION_TARGET_GLOBAL_INT" and frame is not None:
+            targets.append(tuple(frame.to_local(np.array([m.lat_int / 1e7]), np.array([m.lon_int / 1e7]))[0]))
+    zones: list[dict] = []
+    fence = {m.seq: m for m in msgs if m.get_type() == "MISSION_ITEM_INT" and getattr(m, "mission_type", 0) == 1}
+    if fence and frame is not None:
+        from companion.geo.formats import FenceItem, fences_from_items
+
+        try:
+            items = [FenceItem(fence[k].command, fence[k].param1, lat_e7=fence[k].x, lon_e7=fence[k].y)
+                     for k in sorted(fence)]
+            zones = zones_json(fences_from_items(items, frame))
+        except (ValueError, BeelineError):
+            zones = []  # an incomplete transfer in the log: draw the track without zones
+    return {"track_ne": np.asarray(track, dtype=float).reshape(-1, 2),
+            "targets_ne": np.asarray(targets, dtype=float).reshape(-1, 2), "zones": zones, "frame": frame}
+
+
+def plot_tlog(path: str | Path, out: str | Path | None = None) -> Path:
+    """Draw a MAVLink ``.tlog`` (see :func:`tlog_track`): the vehicle's track and the setpoints, over
+    the fence zones the log's transfers hold, else those of Beeline's JSON log beside it (FILE.jsonl)."""
+    d = tlog_track(path)
+    if not len(d["track_ne"]) and not len(d["targets_ne"]):
+        raise ValueError(f"{path}: no LOCAL_POSITION_NED / GLOBAL_POSITION_INT and no setpoints to draw")
+    zones, margin, legs = d["zones"], 0.0, None
+    beside = Path(path).with_suffix(".jsonl")
+    if not zones and beside.is_file():  # Beeline's JSON log beside it knows the zones (same frame)
+        try:
+            start = next((r for r in read_log(beside) if r.get("kind") == "start"), None)
+        except (OSError, ValueError):
+            start = None
+        if start is not None:
+            zones, margin = start.get("zones", []), float(start.get("margin_m") or 0.0)
+            legs = np.array(start.get("legs_ne") or [], dtype=float).reshape(-1, 2)
+    out = Path(out) if out is not None else Path(path).with_name(Path(path).name + ".png")  # not the JSON log's
+    return plot_track(zones, d["track_ne"], out, targets_ne=d["targets_ne"], margin_m=margin, legs_ne=legs,
+                      title=f"{Path(path).name}: {len(d['track_ne'])} positions, {len(d['targets_ne'])} setpoints")

@@ -37,6 +37,7 @@ from companion.flight.errors import (EXIT_BAD_INPUT, EXIT_BREACH, EXIT_FAILED, E
                                      PlanningStuck, PositionUntrusted)
 from companion.flight.failsafes import FailsafeConfig, StuckDetector, TakeoverWatch, guard
 from companion.flight.flightlog import FlightLog, zones_json
+from companion.flight.gcs import GcsReporter
 from companion.flight.planner_worker import PlannerWorker
 from companion.flight.vehicle import Vehicle
 from companion.geo.fences import FenceSet
@@ -178,7 +179,7 @@ class MissionRunner:
 
     def __init__(self, vehicle: Vehicle, fences: FenceSet, legs_ne: np.ndarray, cfg: MissionConfig,
                  flightlog: FlightLog | None = None, on_takeoff: Callable[[], None] | None = None,
-                 leg_alts_m: Sequence[float | None] | None = None) -> None:
+                 leg_alts_m: Sequence[float | None] | None = None, gcs: GcsReporter | None = None) -> None:
         self.vehicle = vehicle
         self.fences = fences
         self.legs = np.asarray(legs_ne, dtype=float).reshape(-1, 2)
@@ -199,6 +200,8 @@ class MissionRunner:
         self._last_plan_s = float("nan")
         self._t_start: float | None = None
         self._on_takeoff = on_takeoff
+        #: STATUSTEXT to the ground station on each phase, leg and hold (companion/flight/gcs.py).
+        self.gcs = gcs if gcs is not None else GcsReporter(getattr(vehicle, "link", None), legs=len(self.legs))
 
     # ---------------------------------------------------------------- checks
     def check(self, start_ne: np.ndarray) -> None:
@@ -221,6 +224,7 @@ class MissionRunner:
         rec = {"event": name, **fields}
         self.result.events.append(rec)
         self.flog.write("event", **rec)
+        self.gcs.on_event(name, fields)
 
     # ---------------------------------------------------------------- run
     async def run(self) -> MissionResult:
@@ -346,6 +350,7 @@ class MissionRunner:
                 r.exit_code = EXIT_BREACH
             self._event("breach", **self.breach.summary(), texts=self.breach.texts[:5])
         self.flog.write("end", **r.summary(), exit_code=r.exit_code, link=r.link_counters)
+        self.gcs.on_end(r.verdict, r.legs_reached, r.legs, r.reason)
 
     async def _fly(self) -> None:
         v, cfg = self.vehicle, self.cfg

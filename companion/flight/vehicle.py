@@ -514,8 +514,21 @@ class Vehicle:
         else:
             await self.set_mode(self.dialect.guided_mode)
             await self.arm()
-            await self.command(mav2.MAV_CMD_NAV_TAKEOFF, p7=float(alt_m))
+            try:
+                await self.command(mav2.MAV_CMD_NAV_TAKEOFF, p7=float(alt_m))
+            except CommandRejected:
+                # A resent NAV_TAKEOFF (its first ACK lost) reaches a vehicle already climbing on the
+                # first one, and ArduCopter refuses a takeoff while flying: that refusal is a success.
+                if not self._climbing():
+                    raise
+                log.info("NAV_TAKEOFF repeated after a lost ACK was refused: the vehicle is already climbing")
             self.set_setpoint(here, alt_m)
+
+    def _climbing(self) -> bool:
+        """Armed and off the ground (EXTENDED_SYS_STATE in air / taking off, or above 0.3 m)."""
+        s = self.state
+        in_air = s.landed_state in (mav2.MAV_LANDED_STATE_IN_AIR, mav2.MAV_LANDED_STATE_TAKEOFF)
+        return s.armed and (in_air or self.altitude_m() > 0.3)
 
     async def _disarmed_on_ground(self) -> bool:
         """After a refused takeoff step: did the vehicle disarm itself, still on the ground? Waits for

@@ -37,6 +37,9 @@ What the vehicle says: STATUSTEXT (chunks joined, :mod:`companion.mavlink.texts`
 are kept in ``texts`` (the last 64) and passed to :meth:`Link.add_text_listener` listeners;
 decoded events also in ``events`` and to :meth:`Link.add_event_listener` listeners.
 
+Frame taps (:meth:`Link.add_frame_tap`) see the raw bytes of every frame sent and every received
+frame that passed its checks: the flight's ``.tlog`` (:mod:`companion.flight.tlog`).
+
 The link owns two tasks in its own ``TaskGroup``: the reader (parses what the transport
 delivered and dispatches each message) and the 1 Hz heartbeat sender (the companion's
 HEARTBEAT: ``MAV_TYPE_ONBOARD_CONTROLLER``, ``MAV_AUTOPILOT_INVALID``, compid 191
@@ -180,6 +183,7 @@ class Link:
         self._listeners: list[Callable[[Any], None]] = []
         self._text_listeners: list[Callable[[VehicleText], None]] = []
         self._event_listeners: list[Callable[[Px4Event], None]] = []
+        self._frame_taps: list[Callable[[bytes, bool], None]] = []
         self._waiters: list[tuple[frozenset[str] | None, Callable[[Any], bool] | None, asyncio.Future]] = []
         self._rx: asyncio.Queue[tuple[bytes, bool, tuple[str, int] | None]] = asyncio.Queue(maxsize=_RX_QUEUE_MAX)
         self._rx_queued_bytes = 0
@@ -322,6 +326,8 @@ class Link:
             self.counters.unsent += 1
             return
         self.counters.tx_bytes += len(buf)
+        if self._frame_taps:
+            self._tap(buf, True)
 
     def _close(self) -> None:
         self._closing = True
@@ -379,6 +385,8 @@ class Link:
             self._count_seq(m.get_srcSystem(), m.get_srcComponent(), m.get_seq())
             self._note_sender()
             good.append(m)
+            if self._frame_taps:
+                self._tap(bytes(m.get_msgbuf()), False)
             self._dispatch(m)
         return good
 
@@ -448,6 +456,8 @@ class Link:
             return
         self._count_seq(h.src_system, h.src_component, h.seq)
         self._note_sender()
+        if self._frame_taps:
+            self._tap(buf, False)
         self.last_rx_monotonic = time.monotonic()
         if h.msg_id in c.unknown_ids or len(c.unknown_ids) < _MAX_UNKNOWN_IDS:
             c.unknown_ids[h.msg_id] = c.unknown_ids.get(h.msg_id, 0) + 1
@@ -558,6 +568,19 @@ class Link:
     def add_event_listener(self, fn: Callable[[Px4Event], None]) -> Callable[[], None]:
         """Call ``fn(event)`` for every decoded PX4 EVENT; returns a remover."""
         return _add(self._event_listeners, fn)
+
+    def add_frame_tap(self, fn: Callable[[bytes, bool], None]) -> Callable[[], None]:
+        """Call ``fn(frame, outgoing)`` with the raw bytes of every frame written to the transport
+        (``outgoing`` True) and of every received frame that passed its checks (False): the
+        ``.tlog`` writer (:mod:`companion.flight.tlog`). Returns a remover."""
+        return _add(self._frame_taps, fn)
+
+    def _tap(self, buf: bytes, outgoing: bool) -> None:
+        for fn in list(self._frame_taps):
+            try:
+                fn(buf, outgoing)
+            except Exception:  # a log that cannot be written must not stop the flight
+                log.exception("frame tap %r failed", fn)
 
     def latest_text(self, since_monotonic: float = 0.0, max_severity: int = mavlink2.MAV_SEVERITY_DEBUG) -> str:
         """The newest text (STATUSTEXT or EVENT) of the target's system received at or after

@@ -2,12 +2,15 @@
 
 Formats (module): GeoJSON (:mod:`.geojson`), QGroundControl ``.plan`` (:mod:`.qgc_plan`),
 QGC WPL text missions and fences (:mod:`.wpl`), ArduPilot's legacy fence list and Mission
-Planner ``.poly`` (:mod:`.legacy_fence`), the local scenario JSON (:mod:`.scenario`) and the
-MAVLink fence items a vehicle uploads/downloads (:mod:`.mavlink_items`).
+Planner ``.poly`` (:mod:`.legacy_fence`), the local scenario JSON (:mod:`.scenario`), KML and
+KMZ zones from Google Earth / Mission Planner (:mod:`.kml`, read only) and the MAVLink fence
+items a vehicle uploads/downloads (:mod:`.mavlink_items`).
 
-Reading dispatches on content (JSON object kind, ``QGC WPL`` header, ``lat lon`` lines), not
-only on the extension. Geographic files are projected onto a local NED frame whose origin is:
-the ``origin`` argument; else the file's own (GeoJSON ``origin`` member, ``.plan``
+Reading dispatches on content (JSON object kind, ``<kml`` root or zip archive, ``QGC WPL``
+header, ``lat lon`` lines), not only on the extension. A ``reach``
+(:class:`~companion.geo.nearby.Reach`) keeps only the zones near the mission — for GeoJSON and
+KML/KMZ before anything is projected, so a national no-fly file loads in seconds.
+Geographic files are projected onto a local NED frame whose origin is: the ``origin`` argument; else the file's own (GeoJSON ``origin`` member, ``.plan``
 ``plannedHomePosition``, WPL home row 0); else the GeoJSON start point; else the centroid of
 all coordinates. ``FenceSet.frame`` keeps it, so the set can be re-projected
 (``FenceSet.with_frame``) onto the vehicle's origin. Every problem is a
@@ -25,6 +28,7 @@ import numpy as np
 from companion.errors import FenceFileError
 from companion.geo.fences import FenceSet
 from companion.geo.formats import geojson as _geojson
+from companion.geo.formats import kml as _kml
 from companion.geo.formats import legacy_fence as _legacy
 from companion.geo.formats import qgc_plan as _plan
 from companion.geo.formats import scenario as _scenario
@@ -63,42 +67,61 @@ def _json_kind(path: str, obj: object) -> str:
                                f"(bounds/obstacles); found {keys}")
 
 
-def _load(path: str | os.PathLike, origin: LocalFrame | None, want: str) -> FenceSet:
+def _load(path: str | os.PathLike, origin: LocalFrame | None, want: str, reach=None) -> FenceSet:
+    fs, selected = _load_any(path, origin, want, reach)
+    if reach is not None and not selected:
+        from companion.geo.nearby import select_fenceset
+
+        return select_fenceset(fs, reach)
+    return fs
+
+
+def _load_any(path: str | os.PathLike, origin: LocalFrame | None, want: str, reach) -> tuple[FenceSet, bool]:
+    """The file's FenceSet, and whether ``reach`` was already applied (GeoJSON and KML select
+    before projecting; the other formats are small and are cropped afterwards)."""
     p = str(path)
+    ext = Path(p).suffix.lower()
+    if ext in _kml.KML_EXTENSIONS:
+        return _kml.load_kml(p, _kml.read_kml_source(p), origin, want, reach), True
     text = read_text(p)
     head = text.lstrip()
-    ext = Path(p).suffix.lower()
+    if _kml.looks_like_kml(text):
+        return _kml.load_kml(p, text, origin, want, reach), True
     if head.startswith(("{", "[")) or ext in _JSON_EXT:
         what = {".plan": "QGC plan JSON", ".geojson": "GeoJSON"}.get(ext, "JSON")
         obj = load_json(p, text, what)
         kind = _json_kind(p, obj)
         if kind == "plan":
-            return _plan.load_plan(p, obj, origin, want)
+            return _plan.load_plan(p, obj, origin, want), False
         if kind == "geojson":
-            return _geojson.load_geojson(p, obj, origin, want)
+            return _geojson.load_geojson(p, obj, origin, want, reach), True
         fs = _scenario.load_scenario(p, obj, origin)
         if want == "mission" and not len(fs.waypoints_ne):
             raise FenceFileError(p, "a scenario has no mission waypoints (add 'waypoints': [[x, y], ...])")
-        return fs
+        return fs, False
     if _wpl.looks_like_wpl(text):
-        return _wpl.load_wpl_mission(p, text, origin) if want == "mission" else _wpl.load_wpl_fences(p, text, origin)
+        return (_wpl.load_wpl_mission(p, text, origin) if want == "mission" else _wpl.load_wpl_fences(p, text, origin)), False
     if _legacy.looks_like_legacy(text):
         if want == "mission":
             _legacy.parse_points(p, text)  # a rally file is named as such
             raise FenceFileError(p, "a 'lat lon' fence list or .poly is a fence, not a mission")
-        return _legacy.load_legacy(p, text, origin)
+        return _legacy.load_legacy(p, text, origin), False
     first = head.splitlines()[0][:40]
     raise FenceFileError(p, f"unrecognised file format (first line {first!r}); expected GeoJSON, a QGC .plan, "
-                            "a QGC WPL file, a 'lat lon' fence list, a .poly or a scenario JSON")
+                            "a QGC WPL file, a 'lat lon' fence list, a .poly, KML/KMZ or a scenario JSON")
 
 
-def load_fences(path: str | os.PathLike, origin: LocalFrame | None = None) -> FenceSet:
+def load_fences(path: str | os.PathLike, origin: LocalFrame | None = None, reach=None) -> FenceSet:
     """Read a fence file of any supported format into a FenceSet (local NED metres).
 
     Also returns whatever else the file holds (start/goal, mission waypoints). Fence-only
-    formats (WPL fence, legacy list, .poly) must contain at least one zone.
+    formats (WPL fence, legacy list, .poly, KML) must contain at least one zone.
+    ``reach`` (:class:`~companion.geo.nearby.Reach`, e.g. ``Reach.around([start, goal],
+    20_000)``) keeps only the zones within the mission's reach; the origin is then ``origin``,
+    else the file's own, else its start, else the reach's first point. No zone in reach is
+    not an error (nothing to avoid there).
     """
-    return _load(path, origin, "fences")
+    return _load(path, origin, "fences", reach)
 
 
 def load_mission(path: str | os.PathLike, origin: LocalFrame | None = None) -> FenceSet:
@@ -134,9 +157,10 @@ def save_fences(fences: FenceSet, path: str | os.PathLike) -> None:
     atomic_write(p, text)
 
 
-def save_mission(path: str | os.PathLike, waypoints_ne: np.ndarray, frame: LocalFrame, alt_m: float,
+def save_mission(path: str | os.PathLike, waypoints_ne: np.ndarray, frame: LocalFrame, alt_m,
                  fences: FenceSet | None = None) -> None:
-    """Write a mission through ``waypoints_ne`` (K, 2) metres in ``frame`` at ``alt_m`` above home.
+    """Write a mission through ``waypoints_ne`` (K, 2) metres in ``frame`` at ``alt_m`` above home
+    (one altitude for all, or a sequence of one per waypoint; written relative to home, frame 3).
 
     ``.plan``: take-off at home then MAV_CMD_NAV_WAYPOINT (16) items, plannedHomePosition =
     ``frame``'s origin, geoFence = ``fences``' zones. ``.waypoints``/``.txt``: QGC WPL 110 with
@@ -149,19 +173,20 @@ def save_mission(path: str | os.PathLike, waypoints_ne: np.ndarray, frame: Local
         raise FenceFileError(p, "nothing to write: the mission has no waypoints")
     if not np.all(np.isfinite(wp)):
         raise FenceFileError(p, "waypoints must be finite (found NaN or inf)")
-    if not np.isfinite(alt_m):
-        raise FenceFileError(p, f"mission altitude must be finite, got {alt_m!r}")
+    alts = [float(alt_m)] * len(wp) if np.ndim(alt_m) == 0 else [float(a) for a in np.asarray(alt_m).reshape(-1)]
+    if len(alts) != len(wp) or not np.all(np.isfinite(alts)):
+        raise FenceFileError(p, f"mission altitude must be finite, one for all or one per waypoint, got {alt_m!r}")
     ext = Path(p).suffix.lower()
     if ext == ".plan":
-        text = _plan.dump_plan(p, frame, wp, [float(alt_m)] * len(wp), fences)
+        text = _plan.dump_plan(p, frame, wp, alts, fences)
     elif ext in (".waypoints", ".txt"):
         if fences is not None and fences.zones:
             from companion.geo.formats._common import log
 
             log.warning("%s: a QGC WPL mission cannot hold fences; %d zone(s) not written", p, len(fences.zones))
-        text = _wpl.dump_wpl_mission(p, wp, frame, float(alt_m))
+        text = _wpl.dump_wpl_mission(p, wp, frame, alts)
     elif ext == ".geojson":
-        text = _geojson.dump_geojson(p, fences, frame, path_ne=wp, path_alt_m=float(alt_m))
+        text = _geojson.dump_geojson(p, fences, frame, path_ne=wp, path_alt_m=alts)
     else:
         raise FenceFileError(p, f"cannot write a mission as {ext or 'a file without extension'!r}; "
                                 "use .plan, .waypoints or .geojson")

@@ -273,8 +273,8 @@ def require_frame(fences: FenceSet, path: str) -> LocalFrame:
     """The fence set's geodetic anchor, needed to write a geographic file."""
     if fences.frame is None:
         raise ConfigError(
-            f"{path}: the fence set is local-only (no origin); give it an origin "
-            "(FenceSet.with_frame(LocalFrame(lat, lon, alt))) to write a geographic file"
+            f"{path}: the fence set is local-only (no origin); give it one (--origin LAT,LON[,ALT], a scenario "
+            "'origin', or FenceSet.with_frame(LocalFrame(lat, lon, alt))) to write a geographic file"
         )
     return fences.frame
 

@@ -5,10 +5,19 @@ Reading a FeatureCollection, a single Feature or a bare geometry:
 - Polygon: one zone (outer ring; holes are rejected: split such an area into separate
   zones); MultiPolygon: one zone per polygon. ``properties.role`` = ``exclusion`` (default)
   or ``inclusion`` (the operating area).
-- Point with ``radius_m``: a circle zone (role exclusion by default, or inclusion).
+- Point with a radius: a circle zone (role exclusion by default, or inclusion). Radius
+  spellings (:data:`RADIUS_KEYS`): ``radius_m`` or ``radius`` (metres), ``radius_km``,
+  ``radius_nm`` (nautical miles), ``radius_ft``; a number or a numeric string.
+- No-fly data as published (airports, restricted areas): a Point or (Multi)Polygon whose
+  ``role``, ``type``, ``class``, ``restriction``, ``category``, ``kind`` or ``zone_type``
+  property names a no-fly word (:data:`NO_FLY_WORDS`: ``NO_FLY``/``no-fly``, ``airport``,
+  ``aerodrome``, ``heliport``, ``prohibited``, ``restricted``, ``danger``, ...; case and
+  ``-``/space/``_`` ignored) is an exclusion zone. Such a Point without a radius is an error
+  (a no-fly zone is never dropped silently).
 - Point without radius: ``role`` ``start``, ``goal`` or ``waypoint`` (+ optional ``order``;
   waypoints are sorted by it, file order otherwise; altitude from the third coordinate or
-  ``alt_m``).
+  ``alt_m``). A Point with no ``role`` at all, no radius and no no-fly word (a navaid, a
+  landmark in a public file) is ignored: one warning counts them and names the first.
 - LineString: a mission path (its vertices are the waypoints, unless waypoint Points exist).
 - GeometryCollection: each member with the feature's properties. Null geometry: skipped.
 Beeline's foreign members (RFC 7946 §6.1): ``"origin": [lat, lon, alt]`` (the local frame's
@@ -45,6 +54,57 @@ ZONE_ROLES = {"exclusion", "inclusion"}
 POINT_ROLES = {"start", "goal", "waypoint"}
 _HINT = " (GeoJSON coordinates are [lon, lat])"
 
+#: Radius properties of a circle zone and their factor to metres, in order of preference.
+RADIUS_KEYS = {"radius_m": 1.0, "radius": 1.0, "radius_km": 1000.0, "radius_nm": 1852.0, "radius_ft": 0.3048}
+#: Properties that may say a feature is a no-fly zone (case-insensitive keys).
+NO_FLY_KEYS = ("role", "type", "class", "restriction", "category", "kind", "zone_type")
+#: Words (upper case, separators as ``_``) marking a no-fly zone, as whole ``_``-separated words.
+NO_FLY_WORDS = frozenset({
+    "NO_FLY", "NO_FLY_ZONE", "NFZ", "EXCLUSION", "PROHIBITED", "RESTRICTED", "DANGER",
+    "AIRPORT", "AERODROME", "AIRFIELD", "HELIPORT", "CTR", "ATZ",
+})
+
+
+def _norm_word(value: str) -> str:
+    return "_".join(value.strip().upper().replace("-", " ").replace("_", " ").split())
+
+
+def no_fly_word(props: dict) -> str | None:
+    """The ``key=value`` that marks ``props`` as a no-fly zone, or None. A value matches when
+    it is one of :data:`NO_FLY_WORDS`, contains ``NO_FLY``, or contains one of the words as a
+    whole word (``NO_FLY_ZONE_A``, ``Restricted Area``, ``small_airport``); ``restriction:
+    none`` and ``nofly`` (one word) do not match."""
+    lower = {str(k).lower(): v for k, v in props.items()}
+    for key in NO_FLY_KEYS:
+        v = lower.get(key)
+        if not isinstance(v, str) or not v.strip():
+            continue
+        w = _norm_word(v)
+        parts = w.split("_")
+        if w in NO_FLY_WORDS or "NO_FLY" in w or any(p in NO_FLY_WORDS for p in parts if p not in ("NO", "FLY")):
+            return f"{key}={v!r}"
+    return None
+
+
+def _radius_m(path: str, label: str, props: dict) -> tuple[str, float] | None:
+    """(key, radius in metres) from the first radius property present, or None."""
+    for key, factor in RADIUS_KEYS.items():
+        if key not in props:
+            continue
+        v = props[key]
+        if v is None:
+            raise FenceFileError(path, f"circle {key} is missing (null)", label)
+        if isinstance(v, str):
+            try:
+                v = float(v.strip())
+            except ValueError:
+                raise FenceFileError(path, f"{key} must be a number, got {props[key]!r}", label) from None
+        r = number(path, label, v, key) * factor
+        if r <= 0:
+            raise FenceFileError(path, f"circle {key} must be > 0, got {props[key]!r}", label)
+        return key, r
+    return None
+
 
 def looks_like_geojson(obj: object) -> bool:
     return isinstance(obj, dict) and obj.get("type") in GEOMETRY_TYPES | {"Feature", "FeatureCollection"}
@@ -75,6 +135,7 @@ class _Reader:
         self.waypoints: list[tuple[float, int, float, float, float | None]] = []  # (order, seq, lat, lon, alt)
         self.lines: list[tuple[str, list[tuple[float, float, float | None]]]] = []
         self.start_from = self.goal_from = ""
+        self.ignored: list[str] = []  # role-less Points without a radius
 
     def feature(self, idx_label: str, feat: object) -> None:
         path = self.path
@@ -106,10 +167,14 @@ class _Reader:
                 self.geometry(f"{label} geometries[{k}]", g, props, name)
             return
         coords = geom.get("coordinates")
+        marked = no_fly_word(props)
         if gtype in ("Polygon", "MultiPolygon"):
             r = role or "exclusion"
+            if r not in ZONE_ROLES and marked:
+                r = "exclusion"
             if r not in ZONE_ROLES:
-                raise FenceFileError(path, f"unknown role {role_raw!r} for a {gtype} (expected 'exclusion' or 'inclusion')", label)
+                raise FenceFileError(path, f"unknown role {role_raw!r} for a {gtype} (expected 'exclusion' or 'inclusion', "
+                                           "or a no-fly word such as NO_FLY or airport)", label)
             polys = [coords] if gtype == "Polygon" else coords
             if not isinstance(polys, list) or not polys:
                 raise FenceFileError(path, f"{gtype} has no coordinates", label)
@@ -126,21 +191,25 @@ class _Reader:
             return
         if gtype == "Point":
             lat, lon, alt = _position(path, label, coords)
-            if "radius_m" in props:
+            rad = _radius_m(path, label, props)
+            if rad is not None:
+                key, radius = rad
                 r = role or "exclusion"
+                if r not in ZONE_ROLES and marked:
+                    r = "exclusion"
                 if r not in ZONE_ROLES:
-                    raise FenceFileError(path, f"a Point with radius_m is a circle zone: role must be 'exclusion' or "
-                                               f"'inclusion', got {role_raw!r}", label)
-                if props["radius_m"] is None:
-                    raise FenceFileError(path, "circle radius_m is missing (null)", label)
-                radius = number(path, label, props["radius_m"], "radius_m")
-                if radius <= 0:
-                    raise FenceFileError(path, f"circle radius_m must be > 0, got {radius:g}", label)
+                    raise FenceFileError(path, f"a Point with {key} is a circle zone: role must be 'exclusion' or "
+                                               f"'inclusion' (or a no-fly word), got {role_raw!r}", label)
                 self.doc.zones.append(GeoZone(r, "circle", np.array([lat]), np.array([lon]), label, radius_m=radius,
                                               name=name))
                 return
-            if role in ZONE_ROLES:
-                raise FenceFileError(path, f"a Point with role {role!r} is a circle and needs radius_m", label)
+            if role in ZONE_ROLES or (marked and role not in POINT_ROLES):
+                why = f"role {role!r}" if role in ZONE_ROLES else f"no-fly {marked}"
+                raise FenceFileError(path, f"a Point with {why} is a circle and needs radius_m (or radius, radius_km, "
+                                           "radius_nm)", label)
+            if role is None:
+                self.ignored.append(label)
+                return
             if role not in POINT_ROLES:
                 raise FenceFileError(path, f"unknown role {role_raw!r} for a Point (expected start, goal, waypoint, "
                                            "or a circle with radius_m)", label)
@@ -174,6 +243,9 @@ class _Reader:
 
     def finish(self) -> GeoDoc:
         doc = self.doc
+        if self.ignored:
+            log.warning("%s: %d Point(s) without role, radius or no-fly word ignored (first: %s)", self.path,
+                        len(self.ignored), self.ignored[0])
         if self.waypoints:
             wps = sorted(self.waypoints)
             if self.lines:
@@ -229,12 +301,18 @@ def parse_geojson(path: str, obj: object) -> GeoDoc:
     return doc
 
 
-def load_geojson(path: str, obj: object, origin: LocalFrame | None, want: str) -> FenceSet:
+def load_geojson(path: str, obj: object, origin: LocalFrame | None, want: str, reach=None) -> FenceSet:
+    """``reach`` (:class:`~companion.geo.nearby.Reach`): keep only the zones near the mission,
+    selected before anything is projected (a national no-fly file)."""
     doc = parse_geojson(path, obj)
     if want == "mission" and not doc.waypoints:
         raise FenceFileError(path, "no waypoints (Points with role 'waypoint', or a LineString path)")
     if want == "fences" and not (doc.zones or doc.waypoints or doc.start or doc.goal):
         raise FenceFileError(path, "no zones, start, goal or waypoints in this GeoJSON")
+    if reach is not None:
+        from companion.geo.nearby import select_doc
+
+        doc = select_doc(doc, reach)
     return to_fenceset(doc, origin)
 
 
@@ -243,10 +321,11 @@ def _ll(lat: float, lon: float, alt: float | None = None) -> list[float]:
 
 
 def dump_geojson(path: str, fences: FenceSet | None, frame: LocalFrame,
-                 path_ne: np.ndarray | None = None, path_alt_m: float | None = None) -> str:
+                 path_ne: np.ndarray | None = None, path_alt_m=None) -> str:
     """A FeatureCollection: zones (Polygon rings closed and counter-clockwise, circles as Points
     with radius_m), start/goal Points, waypoint Points with ``order`` — or, for a mission,
-    one LineString ``role: "mission"`` with [lon, lat, alt] positions."""
+    one LineString ``role: "mission"`` with [lon, lat, alt] positions (``path_alt_m``: one
+    altitude above home for all, or one per point)."""
     feats: list[dict] = []
     bounds = None
     if fences is not None:
@@ -281,11 +360,18 @@ def dump_geojson(path: str, fences: FenceSet | None, frame: LocalFrame,
             b = fences.bounds if ff == frame else _reproject_bounds(fences.bounds, ff, frame)
             bounds = [float(v) for v in b]
     if path_ne is not None:
-        if path_alt_m is None or not math.isfinite(path_alt_m):
-            raise FenceFileError(path, f"mission altitude must be finite, got {path_alt_m!r}")
-        lat, lon = surface_latlon(frame, np.asarray(path_ne, dtype=float).reshape(-1, 2))
-        feats.append({"type": "Feature", "properties": {"role": "mission", "alt_m": float(path_alt_m)},
-                      "geometry": {"type": "LineString", "coordinates": [_ll(a, o, path_alt_m) for a, o in zip(lat, lon)]}})
+        pne = np.asarray(path_ne, dtype=float).reshape(-1, 2)
+        if path_alt_m is None:
+            raise FenceFileError(path, "mission altitude must be finite, got None")
+        alts = [float(path_alt_m)] * len(pne) if np.ndim(path_alt_m) == 0 else [float(a) for a in path_alt_m]
+        if len(alts) != len(pne) or not all(math.isfinite(a) for a in alts):
+            raise FenceFileError(path, f"mission altitude must be finite, one per point, got {path_alt_m!r}")
+        lat, lon = surface_latlon(frame, pne)
+        props = {"role": "mission"}
+        if len(set(alts)) == 1:
+            props["alt_m"] = alts[0]
+        feats.append({"type": "Feature", "properties": props,
+                      "geometry": {"type": "LineString", "coordinates": [_ll(a, o, h) for a, o, h in zip(lat, lon, alts)]}})
     out: dict = {"type": "FeatureCollection", "origin": [frame.lat_deg, frame.lon_deg, frame.alt_m]}
     if bounds is not None:
         out["bounds_ne"] = [float(v) for v in bounds]

@@ -187,13 +187,17 @@ def dump_wpl_fences(fences: FenceSet, path: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def dump_wpl_mission(path: str, waypoints_ne: np.ndarray, frame: LocalFrame, alt_m: float) -> str:
-    """A QGC WPL 110 mission: home row 0 (frame 0, AMSL), a take-off row (here, to ``alt_m``),
-    then one NAV_WAYPOINT per point, frame 3 (relative to home)."""
-    lat, lon = surface_latlon(frame, np.asarray(waypoints_ne, dtype=float).reshape(-1, 2))
+def dump_wpl_mission(path: str, waypoints_ne: np.ndarray, frame: LocalFrame, alt_m) -> str:
+    """A QGC WPL 110 mission: home row 0 (frame 0, AMSL), a take-off row (here, to the first
+    waypoint's altitude), then one NAV_WAYPOINT per point, frame 3 (relative to home).
+    ``alt_m``: one altitude for all (metres above home) or one per waypoint."""
+    wp = np.asarray(waypoints_ne, dtype=float).reshape(-1, 2)
+    alts = [float(alt_m)] * len(wp) if np.ndim(alt_m) == 0 else [float(a) for a in alt_m]
+    if len(alts) != len(wp) or not all(math.isfinite(a) for a in alts):
+        raise FenceFileError(path, f"need one finite altitude per waypoint, got {alts!r}")
+    lat, lon = surface_latlon(frame, wp)
     lines = ["QGC WPL 110", _row(0, 1, 0, NAV_WAYPOINT, (0, 0, 0, 0), frame.lat_deg, frame.lon_deg, frame.alt_m),
-             _row(1, 0, 3, 22, (0, 0, 0, 0), 0.0, 0.0, alt_m)]
-    for k, (a, o) in enumerate(zip(lat, lon), start=2):
-        lines.append(_row(k, 0, 3, NAV_WAYPOINT, (0, 0, 0, 0), float(a), float(o), alt_m))
+             _row(1, 0, 3, 22, (0, 0, 0, 0), 0.0, 0.0, alts[0] if alts else 0.0)]
+    for k, (a, o, h) in enumerate(zip(lat, lon, alts), start=2):
+        lines.append(_row(k, 0, 3, NAV_WAYPOINT, (0, 0, 0, 0), float(a), float(o), h))
     return "\n".join(lines) + "\n"
-
