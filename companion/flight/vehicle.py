@@ -532,9 +532,10 @@ class Vehicle:
 
     async def _disarmed_on_ground(self) -> bool:
         """After a refused takeoff step: did the vehicle disarm itself, still on the ground? Waits for
-        the HEARTBEAT that would show it (1 Hz, so up to ~2 s of vehicle time)."""
+        the HEARTBEAT that would show it (1 Hz, so up to ~2.5 s of vehicle time, and at least 1 s of
+        wall time for a lossy link)."""
         try:
-            await self.wait_until(lambda: not self.state.armed, 2.5 / self.time_scale, "disarmed")
+            await self.wait_until(lambda: not self.state.armed, max(2.5 / self.time_scale, 1.0), "disarmed")
         except NotReady:
             return False
         return self.altitude_m() < 1.0
