@@ -31,6 +31,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 from companion.flight.errors import LinkLost, ModeChangedByPilot, NotReady
+from companion.flight.vehicle import recent_wall_s
 
 log = logging.getLogger(__name__)
 
@@ -126,11 +127,12 @@ class TakeoverWatch:
         v = self.vehicle
         now = time.monotonic()
         best = None
+        window = recent_wall_s(self.cfg.outage_window_s, v.time_scale)
         said = getattr(v, "last_failsafe_text", None)
-        if said is not None and (now - said) * v.time_scale <= self.cfg.outage_window_s:
+        if said is not None and now - said <= window:
             best = 0.0  # the vehicle said its link-loss failsafe fired: a gap it saw, however short for us
         for gap in (v.state.last_outage, v.last_stream_gap):
-            if gap is not None and (now - gap[1]) * v.time_scale <= self.cfg.outage_window_s:
+            if gap is not None and now - gap[1] <= window:
                 length = (gap[1] - gap[0]) * v.time_scale
                 best = length if best is None else max(best, length)
         return best
@@ -197,6 +199,7 @@ async def guard(vehicle, watch: TakeoverWatch, cfg: FailsafeConfig, on_event=Non
     loss_s = cfg.link_loss_s / time_scale
     poll_s = min(poll_s, loss_s / 10)
     lost_since: float | None = None
+    was_commanding = False
     while True:
         await asyncio.sleep(poll_s)
         if watch.mode_seen is not None:
@@ -214,6 +217,7 @@ async def guard(vehicle, watch: TakeoverWatch, cfg: FailsafeConfig, on_event=Non
             if age > loss_s:
                 lost_since = time.monotonic()
                 watch.link_lost = True
+                was_commanding = vehicle.commanding
                 vehicle.commanding = False
                 log.warning("vehicle silent for %.1f s: stopped commanding", age * time_scale)
                 emit("link_lost", silent_s=age * time_scale)
@@ -245,6 +249,11 @@ async def guard(vehicle, watch: TakeoverWatch, cfg: FailsafeConfig, on_event=Non
                 log.warning("hold after link loss failed: %s", exc)
             raise LinkLost(f"vehicle link lost for {outage:.1f} s; --on-link-loss abort: the vehicle was told to hold "
                            f"({vehicle.dialect.hold_mode})")
+        if not watch.armed:
+            # Before the companion has put the vehicle into the guided mode (takeoff) or after it
+            # handed it over (landing): no mode is a takeover; the phase in charge judges what it sees.
+            vehicle.commanding = was_commanding
+            continue
         await _after_outage(vehicle, watch, cfg, mode, outage, emit)
 
 

@@ -55,6 +55,13 @@ OUTAGE_GAP_S = 0.7
 #: What autopilots say when a link-loss failsafe fires (PX4 "Failsafe: offboard signal lost" / "no
 #: datalink", ArduPilot "GCS Failsafe"); "... Cleared" / "regained" are not matched.
 FAILSAFE_TEXT = re.compile(r"failsafe(?!.*clear)|signal lost|no datalink", re.IGNORECASE)
+def recent_wall_s(window_s: float, time_scale: float) -> float:
+    """A "just happened" window of ``window_s`` vehicle seconds on the wall clock, never below 1 s:
+    at a mock's speedup 20, 5 s of vehicle time is 0.25 s of wall time — less than a busy host may
+    take to run the task that asks."""
+    return max(window_s / time_scale, 1.0)
+
+
 #: Takeoff sequences tried when the vehicle disarms itself on the ground before the climb starts.
 TAKEOFF_ATTEMPTS = 3
 
@@ -465,27 +472,34 @@ class Vehicle:
         without a live stream), and climb on the setpoints.
         """
         here = self.position_ne()
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + timeout_s
         for attempt in range(1, TAKEOFF_ATTEMPTS + 1):
             try:
                 await self._start_takeoff(here, alt_m)
+                await self._climb(alt_m, deadline)
                 break
             except (CommandRejected, NotReady) as exc:
                 # Armed but not yet climbing, an autopilot disarms on its own (ArduCopter DISARM_DELAY
-                # 10 s, PX4 COM_DISARM_PRFLT): a lossy link or an outage can delay our next command
-                # past it. Armed again from the start, a bounded number of times; anything else is final.
-                if attempt == TAKEOFF_ATTEMPTS or not await self._disarmed_on_ground():
+                # 10 s, PX4 COM_DISARM_PRFLT; PX4 also after an offboard loss on the ground): a lossy
+                # link or an outage can delay our next command past it. Armed again from the start,
+                # a bounded number of times; anything else is final.
+                if attempt == TAKEOFF_ATTEMPTS or loop.time() > deadline or not await self._disarmed_on_ground():
                     raise
                 log.warning("takeoff: the vehicle disarmed on the ground before climbing (%s); arming again", exc)
+        self.commanding = True
+
+    async def _climb(self, alt_m: float, deadline: float) -> None:
+        """Wait for the climb to ``alt_m`` in the guided mode (NotReady if the vehicle disarms)."""
         guided = self.dialect.guided_mode
         loop = asyncio.get_running_loop()
-        deadline = loop.time() + timeout_s
         while True:
             await self.wait_until(lambda: self.altitude_m() >= 0.9 * alt_m or not self.state.armed
                                   or self.state.mode != guided, max(deadline - loop.time(), 0.0), f"climb to {alt_m:g} m")
             if not self.state.armed:
                 raise NotReady(f"the vehicle disarmed during takeoff ({self.latest_statustext() or 'no reason given'})")
             if self.state.mode == guided:
-                break
+                return
             # Out of the guided mode mid-climb: after an outage, into a failsafe mode, it is the
             # autopilot's own link-loss action — PX4 comes back to OFFBOARD when setpoints flow again.
             if not (self.dialect.is_px4 and self.state.mode in self.dialect.failsafe_modes and self._outage_recent()):
@@ -495,10 +509,10 @@ class Vehicle:
             self.set_setpoint(self.position_ne(), alt_m)
             self.commanding = True
             try:
-                await self.wait_until(lambda: self.state.mode == guided, 3.0 / self.time_scale, "OFFBOARD after the outage")
+                await self.wait_until(lambda: self.state.mode == guided or not self.state.armed,
+                                      recent_wall_s(3.0, self.time_scale), "OFFBOARD after the outage")
             except NotReady:
                 await self.set_mode(guided)
-        self.commanding = True
 
     async def _start_takeoff(self, here: np.ndarray, alt_m: float) -> None:
         if self.dialect.is_px4:
@@ -543,10 +557,10 @@ class Vehicle:
     def _outage_recent(self, window_s: float = 5.0) -> bool:
         """A gap in the vehicle's traffic or our setpoint stream ended within ``window_s`` vehicle seconds."""
         now = time.monotonic()
-        if self.last_failsafe_text is not None and (now - self.last_failsafe_text) * self.time_scale <= window_s:
+        wall_s = recent_wall_s(window_s, self.time_scale)
+        if self.last_failsafe_text is not None and now - self.last_failsafe_text <= wall_s:
             return True
-        return any(g is not None and (now - g[1]) * self.time_scale <= window_s
-                   for g in (self.state.last_outage, self.last_stream_gap))
+        return any(g is not None and now - g[1] <= wall_s for g in (self.state.last_outage, self.last_stream_gap))
 
     async def hold(self) -> None:
         """Stop commanding and hold position in the dialect's hold mode: ArduCopter BRAKE, PX4
