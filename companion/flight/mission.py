@@ -34,7 +34,7 @@ import numpy as np
 from companion.errors import ScenarioError
 from companion.flight.breach import BreachWatch
 from companion.flight.errors import (EXIT_BAD_INPUT, EXIT_BREACH, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, FlightError,
-                                     PlanningStuck, PositionUntrusted)
+                                     LinkLost, ModeChangedByPilot, PlanningStuck, PositionUntrusted)
 from companion.flight.failsafes import FailsafeConfig, StuckDetector, TakeoverWatch, guard
 from companion.flight.flightlog import FlightLog, zones_json
 from companion.flight.gcs import GcsReporter
@@ -271,8 +271,10 @@ class MissionRunner:
             err = _first_flight_error(eg)
             if err is None:
                 raise
+            await self._hold_after_error(err)
             self._fail(err)
         except FlightError as err:
+            await self._hold_after_error(err)
             self._fail(err)
         except asyncio.CancelledError:
             await self._hold_on_interrupt()
@@ -304,6 +306,23 @@ class MissionRunner:
         if v.state.home is None or v.frame is None:
             return np.asarray(fallback, dtype=float)
         return v.frame.to_local(np.array([v.state.home[0]]), np.array([v.state.home[1]]))[0]
+
+    async def _hold_after_error(self, err: FlightError) -> None:
+        """A flight that ends in an error while the companion still commands PX4 in OFFBOARD must not
+        simply stop the stream: PX4's offboard-loss failsafe would fly AUTO.RTL straight home through
+        the zones. Hold (AUTO.LOITER) first. (ArduPilot holds its last position target in GUIDED; a
+        takeover or a lost link leaves nothing to command.)"""
+        v = self.vehicle
+        if isinstance(err, (ModeChangedByPilot, LinkLost)) or not v.dialect.is_px4:
+            return
+        if not (v.commanding and v.state.armed and v.state.mode == v.dialect.guided_mode and not v.is_landed()):
+            return
+        self.watch.armed = False
+        try:
+            async with asyncio.timeout(10):
+                await v.hold()
+        except Exception as exc:  # the flight's error is reported, not the failed hold
+            log.warning("hold after %s failed: %s", type(err).__name__, exc)
 
     def _fail(self, err: FlightError) -> None:
         v = self.vehicle

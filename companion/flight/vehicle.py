@@ -62,6 +62,8 @@ def recent_wall_s(window_s: float, time_scale: float) -> float:
     return max(window_s / time_scale, 1.0)
 
 
+#: Later tries of a command answered MAV_RESULT_TEMPORARILY_REJECTED before it counts as refused.
+TEMPORARILY_REJECTED_RETRIES = 3
 #: Takeoff sequences tried when the vehicle disarms itself on the ground before the climb starts.
 TAKEOFF_ATTEMPTS = 3
 
@@ -328,23 +330,33 @@ class Vehicle:
         timeout_s = self.command_timeout_s if timeout_s is None else timeout_s
         retries = self.command_retries if retries is None else retries
         name = command_name(cmd)
+        temp_retries = TEMPORARILY_REJECTED_RETRIES
         async with self._cmd_lock:
             t_sent = time.monotonic()
-            for confirmation in range(retries + 1):
+            confirmation = timeouts = 0
+            while timeouts <= retries:
                 self.link.send(mav2.MAVLink_command_long_message(
                     self.target[0], self.target[1], cmd, min(confirmation, 255), p1, p2, p3, p4, p5, p6, p7))
+                confirmation += 1
                 deadline = timeout_s
                 while True:
                     try:
                         ack = await self.link.recv_match(
                             "COMMAND_ACK", lambda m: m.command == cmd and m.get_srcSystem() == self.target[0], timeout_s=deadline)
                     except LinkTimeout:
+                        timeouts += 1
                         break
                     if ack.result == mav2.MAV_RESULT_IN_PROGRESS:
                         deadline = max(timeout_s, 3.0)
                         continue
                     if ack.result == mav2.MAV_RESULT_ACCEPTED:
                         return ack.result
+                    if ack.result == mav2.MAV_RESULT_TEMPORARILY_REJECTED and temp_retries > 0:
+                        # "try again later" (PX4: not enough setpoints yet for OFFBOARD, a transient
+                        # pre-arm state): a bounded number of later tries, 1 s of vehicle time apart
+                        temp_retries -= 1
+                        await asyncio.sleep(max(1.0 / self.time_scale, 0.2))
+                        break
                     await asyncio.sleep(0.05)  # a STATUSTEXT explaining the refusal often follows the ACK
                     raise CommandRejected(name, ack.result, result_name(ack.result), self.latest_statustext(t_sent - 0.5))
         self._raise_no_ack(name, timeout_s, retries + 1)
@@ -566,8 +578,25 @@ class Vehicle:
         """Stop commanding and hold position in the dialect's hold mode: ArduCopter BRAKE, PX4
         AUTO.LOITER — both hold without RC sticks (ArduCopter LOITER follows the throttle stick and,
         with no RC, descends to the ground)."""
-        self.commanding = False
-        await self.set_mode(self.dialect.hold_mode)
+        await self.leave_guided(self.dialect.hold_mode)
+
+    async def leave_guided(self, mode: str) -> None:
+        """Switch to ``mode`` and stop commanding. On PX4 the offboard stream goes on (holding the
+        current position) until the HEARTBEAT confirms the new mode: stopped first, PX4's
+        offboard-loss failsafe fires after COM_OF_LOSS_T and, with no RC, flies AUTO.RTL straight
+        home — through the zones — whenever the mode change is slow (a lost command, a retry)."""
+        keep_streaming = self.dialect.is_px4 and self.commanding and self.state.mode == self.dialect.guided_mode
+        if keep_streaming:
+            try:
+                self.hold_here()
+            except NotReady:
+                pass
+        else:
+            self.commanding = False
+        try:
+            await self.set_mode(mode)
+        finally:
+            self.commanding = False
 
     def hold_here(self) -> None:
         """Hold in the guided mode: stream the current measured position as the target (the vehicle
@@ -577,13 +606,13 @@ class Vehicle:
         self.commanding = True
 
     async def land(self, timeout_s: float = 120.0) -> None:
-        self.commanding = False
-        await self.set_mode(self.dialect.land_mode)
+        await self.leave_guided(self.dialect.land_mode)
         await self.wait_until(self.is_landed, timeout_s, "landing")
 
     async def rtl(self) -> None:
-        self.commanding = False
-        await self.set_mode(self.dialect.rtl_mode)
+        """The autopilot's own RTL (a straight line home): only for when the companion cannot fly the
+        way home itself; ``--then rtl`` flies the planner's route instead (MissionRunner)."""
+        await self.leave_guided(self.dialect.rtl_mode)
 
     def is_landed(self) -> bool:
         s = self.state
