@@ -37,7 +37,7 @@ log = logging.getLogger(__name__)
 
 LinkLossAction = Literal["resume", "abort"]
 #: The shortest silence (wall seconds) counted as a lost link, whatever the time scale.
-LINK_LOSS_MIN_WALL_S = 0.5
+LINK_LOSS_MIN_WALL_S = 0.2
 
 
 @dataclass(frozen=True, slots=True)
@@ -198,7 +198,7 @@ async def guard(vehicle, watch: TakeoverWatch, cfg: FailsafeConfig, on_event=Non
     ``offboard_reengaged``, ``resumed``.
     """
     emit = on_event or (lambda *_a, **_k: None)
-    # never below half a second of wall time: a busy host's scheduling stall is not a lost link
+    # never below 0.2 s of wall time: a busy host's scheduling stall is not a lost link
     loss_s = max(cfg.link_loss_s / time_scale, LINK_LOSS_MIN_WALL_S)
     poll_s = min(poll_s, loss_s / 10)
     lost_since: float | None = None
