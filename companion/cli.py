@@ -301,6 +301,7 @@ def demo(
     latency: Optional[str] = typer.Option(None, metavar="MS", help="Mock vehicle: delay each datagram (both ways) by MS milliseconds."),
     outage: Optional[str] = typer.Option(None, metavar="START,DUR", help="Mock vehicle: link outage from START for DUR simulated seconds."),
     gps_glitch: Optional[str] = typer.Option(None, metavar="T", help="Mock vehicle: GPS glitch at simulated time T seconds."),
+    then: str = typer.Option("land", help="At the goal: land, rtl (fly home around the zones, then land) or hold."),
 ) -> None:
     """Start the mock vehicle and the companion on loopback, fly a map, land, print a summary and what the
     companion did about the injected faults.
@@ -309,7 +310,8 @@ def demo(
     from companion.flight.commands import demo_command
 
     raise typer.Exit(demo_command(map=_shipped(map), dialect=dialect, speedup=speedup, out=out, log=log, quiet=quiet,
-                                  seed=seed, alt=alt, loss=loss, latency=latency, outage=outage, gps_glitch=gps_glitch))
+                                  seed=seed, alt=alt, loss=loss, latency=latency, outage=outage, gps_glitch=gps_glitch,
+                                  then=then))
 
 
 @app.command(context_settings={"allow_extra_args": True, "ignore_unknown_options": True, "help_option_names": []})

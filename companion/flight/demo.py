@@ -391,9 +391,9 @@ def _short(v) -> str:
 def demo_command(map: str = "geofences/map1.json", dialect: str = "ardupilot", speedup: str | float = 10.0,
                  out: str | None = None, log: str | None = None, quiet: bool = False, seed: str | int = 0,
                  alt: str | float = 10.0, loss: str | float | None = None, latency: str | float | None = None,
-                 outage: str | None = None, gps_glitch: str | float | None = None) -> int:
+                 outage: str | None = None, gps_glitch: str | float | None = None, then: str = "land") -> int:
     """``beeline demo [--map FILE] [--dialect ardupilot|px4] [--speedup X] [--out PNG] [--log JSONL]
-    [--loss P] [--latency MS] [--outage START,DUR] [--gps-glitch T]``.
+    [--loss P] [--latency MS] [--outage START,DUR] [--gps-glitch T] [--then land|rtl|hold]``.
 
     Every option is validated before the vehicle starts (exit 2, one line on stderr). The exit
     code is the flight's; never 0 when the vehicle counted a breach."""
@@ -401,6 +401,8 @@ def demo_command(map: str = "geofences/map1.json", dialect: str = "ardupilot", s
         out = f"beeline-demo-{Path(map).stem}-{dialect}.png"
     try:
         speedup, seed, alt = validate_demo(map, dialect, speedup, out, log, seed, alt)
+        if then not in ("land", "rtl", "hold"):
+            raise BeelineError(f"--then must be land, rtl or hold, got {then!r}")
         faults = parse_faults(loss, latency, outage, gps_glitch)
     except BeelineError as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -408,8 +410,10 @@ def demo_command(map: str = "geofences/map1.json", dialect: str = "ardupilot", s
     if not quiet and faults != DemoFaults():
         print(f"mock vehicle faults: {faults.describe()}")
     try:
+        mcfg = MissionConfig(alt_m=alt, planner=planner_config(), seed=seed, status=not quiet,
+                             failsafe=FailsafeConfig(), time_scale=speedup, then=then)  # type: ignore[arg-type]
         res = asyncio.run(run_demo(map, dialect, speedup, out, log, status=not quiet, seed=seed, alt_m=alt,
-                                   vehicle_overrides=faults.vehicle_overrides()))
+                                   mission_cfg=mcfg, vehicle_overrides=faults.vehicle_overrides()))
     except KeyboardInterrupt:
         return EXIT_INTERRUPTED
     except (BeelineError, ValueError, OSError) as exc:
