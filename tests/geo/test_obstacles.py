@@ -183,7 +183,8 @@ def test_segment_hits_match_shapely(zs, a, b, m):
     got = obs.segment_hits(a, b)
     for j, z in enumerate(_ordered(zs)):
         for i in range(n):
-            seg = shapely.LineString([a[i], b[i]]) if not np.array_equal(a[i], b[i]) else shapely.Point(a[i])
+            # shapely measures a line shorter than ~1e-150 as infinitely far: take it as its point
+            seg = shapely.LineString([a[i], b[i]]) if np.hypot(*(a[i] - b[i])) > 1e-12 else shapely.Point(a[i])
             if z.kind == "circle":
                 c = z.vertices_ne[0]
                 gap = float(shapely.Point(c).distance(seg)) - z.radius_m
@@ -255,7 +256,7 @@ def test_segments_leave_inclusion_zone_match_shapely(poly, a, b, m):
     g = exact_geom(zone)
     got = obs.segments_leave_area(a, b)
     for i in range(n):
-        seg = shapely.LineString([a[i], b[i]]) if not np.array_equal(a[i], b[i]) else shapely.Point(a[i])
+        seg = shapely.LineString([a[i], b[i]]) if np.hypot(*(a[i] - b[i])) > 1e-12 else shapely.Point(a[i])  # see above
         d = float(g.exterior.distance(seg))  # exact: the segment stays in the shrunk zone iff it is
         if abs(d - m) <= EPS or d <= EPS:  # inside the zone and >= m from its border
             continue  # grazing the border: a rounding matter, not the algorithm's

@@ -140,11 +140,12 @@ def load_json(path: str, text: str, what: str) -> object:
         raise FenceFileError(path, f"malformed {what}: nested too deeply") from None
 
 
-def read_text(path: str | os.PathLike) -> str:
-    """The file as text: UTF-8 with or without a BOM; unreadable or empty files are errors."""
+def read_bytes(path: str | os.PathLike) -> bytes:
+    """The file's bytes, at most :data:`MAX_FILE_BYTES` (a bounded read: also safe on a pipe or
+    /dev/zero); a missing, unreadable or too large file is a FenceFileError."""
     p = str(path)
     try:
-        with open(p, "rb") as f:  # a bounded read: also safe on a pipe or /dev/zero
+        with open(p, "rb") as f:
             raw = f.read(MAX_FILE_BYTES + 1)
     except FileNotFoundError:
         raise FenceFileError(p, "no such file") from None
@@ -154,6 +155,13 @@ def read_text(path: str | os.PathLike) -> str:
         raise FenceFileError(p, f"cannot read: {e.strerror or e}") from None
     if len(raw) > MAX_FILE_BYTES:
         raise FenceFileError(p, f"larger than the limit of {MAX_FILE_BYTES // 1_000_000} MB for a fence or mission file")
+    return raw
+
+
+def read_text(path: str | os.PathLike) -> str:
+    """The file as text: UTF-8 with or without a BOM; unreadable or empty files are errors."""
+    p = str(path)
+    raw = read_bytes(p)
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as e:

@@ -25,6 +25,7 @@ from companion.errors import FenceFileError
 from companion.geo.fences import FenceSet
 from companion.geo.formats._common import (
     MAX_FILE_BYTES,
+    read_bytes,
     GeoDoc,
     GeoZone,
     check_latlon,
@@ -49,17 +50,7 @@ def looks_like_kml(text: str) -> bool:
 def read_kml_source(path: str) -> str:
     """The KML text of ``path``: a plain KML file, or the ``doc.kml`` (else first ``.kml``)
     member of a KMZ zip archive. Bounded reads; every problem is one FenceFileError."""
-    try:
-        with open(path, "rb") as f:
-            raw = f.read(MAX_FILE_BYTES + 1)
-    except FileNotFoundError:
-        raise FenceFileError(path, "no such file") from None
-    except IsADirectoryError:
-        raise FenceFileError(path, "is a directory, not a file") from None
-    except OSError as e:
-        raise FenceFileError(path, f"cannot read: {e.strerror or e}") from None
-    if len(raw) > MAX_FILE_BYTES:
-        raise FenceFileError(path, f"larger than the limit of {MAX_FILE_BYTES // 1_000_000} MB for a fence file")
+    raw = read_bytes(path)
     if raw.startswith(_ZIP_MAGIC) or (path.lower().endswith(".kmz") and not raw.lstrip().startswith(b"<")):
         raw = _kmz_member(path)
     try:
