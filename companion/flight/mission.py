@@ -229,6 +229,14 @@ class MissionRunner:
     # ---------------------------------------------------------------- run
     async def run(self) -> MissionResult:
         v = self.vehicle
+        why = v.trust.reason(v.vehicle_time_s())
+        if why is not None:  # never judge (or leave) the start from a glitching estimate
+            try:
+                await self._wait_trusted_on_ground(why)
+            except PositionUntrusted as err:
+                self._fail(err)
+                self._finish()
+                return self.result
         start = v.position_ne()
         self.flog.write(
             "start", dialect=v.dialect.name, origin=[v.frame.lat_deg, v.frame.lon_deg, v.frame.alt_m],
@@ -483,6 +491,18 @@ class MissionRunner:
                 previous = None
             elif not ok:
                 await asyncio.sleep(period)
+
+    async def _wait_trusted_on_ground(self, why: str) -> None:
+        """Before takeoff: wait (``TrustConfig.recover_s``) for a position fit to plan from."""
+        v = self.vehicle
+        self._event("position_untrusted", reason=why, phase="before takeoff")
+        log.warning("position not trusted before takeoff (%s): waiting", why)
+        t0 = v.vehicle_time_s()
+        while v.trust.reason(v.vehicle_time_s()) is not None:
+            if v.vehicle_time_s() - t0 > v.trust.cfg.recover_s:
+                raise PositionUntrusted(f"{why}, for more than {v.trust.cfg.recover_s:g} s before takeoff: not flying")
+            await asyncio.sleep(0.5 / (self.cfg.rate_hz * self.cfg.time_scale))
+        self._event("position_trusted", after_s=round(v.vehicle_time_s() - t0, 2))
 
     async def _wait_trusted(self, why: str) -> None:
         """Hold (in the guided mode, at the vehicle's own estimate — so it does not move) until the

@@ -171,3 +171,13 @@ async def test_takeoff_survives_the_vehicle_disarming_itself_during_an_outage(ma
     res = await run_demo(map1, "ardupilot", speedup("ardupilot"), mission_cfg=cfg("ardupilot"),
                          vehicle_overrides={"params": {"DISARM_DELAY": 1.0}}, during=outage_after_arming)
     assert res.exit_code == EXIT_OK, res.flight.reason
+
+
+async def test_a_glitch_before_takeoff_is_waited_out_not_judged(map1):
+    """The GPS glitch is on when the flight starts: the jumped position is neither checked against the
+    map (it would read "outside the map") nor flown from; the companion waits for a healthy estimate."""
+    res = await run_demo(map1, "ardupilot", speedup("ardupilot"), mission_cfg=cfg("ardupilot"),
+                         vehicle_overrides={"gps_glitch_at_s": 0.0})
+    assert res.exit_code == EXIT_OK, res.flight.reason
+    ev = [e for e in res.flight.events if e["event"] == "position_untrusted"]
+    assert ev and ev[0].get("phase") == "before takeoff"
