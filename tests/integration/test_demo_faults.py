@@ -108,11 +108,11 @@ def test_demo_with_an_outage_shows_the_companion_handling_it(tmp_path, capsys):
     """A 4 s outage (longer than the 3 s link-loss time) mid-flight: the summary lists the
     companion's link_lost / link_back events; the exit code is the flight's, 0 only without breach."""
     code = demo_command(map=str(_small_map(tmp_path)), dialect="ardupilot", speedup="10", out=str(tmp_path / "t.png"),
-                        quiet=True, outage="8,4", loss="0.05", latency="10")
+                        quiet=True, outage="15,4", loss="0.05", latency="10")  # after wait_ready, even on a busy host
     out = capsys.readouterr().out
     assert "what the companion did:" in out
     assert "link_lost" in out and "link_back" in out
-    assert "outage 4 s at t = 8 s" in out
+    assert "outage 4 s at t = 15 s" in out
     line = next(ln for ln in out.splitlines() if "fence breaches (vehicle)" in ln)
     breaches = int(line.split("│")[2])
     assert code != EXIT_OK or breaches == 0

@@ -248,9 +248,10 @@ async def test_pilot_mode_change_stops_all_commanding(map1, dialect):
     assert not res.flight.reached
     v, before = got["v"], got["before"]
     # no command at all after the switch (no hold, no mode change back), and the stream stopped on
-    # the first HEARTBEAT showing the new mode (only setpoints already on their way got there)
+    # the first HEARTBEAT showing the new mode: it comes at 1 Hz (as on the real autopilots), so up to
+    # one second of the 10 Hz stream, plus those already on their way, reached the vehicle
     assert v.counters["commands"] == before["commands"]
-    assert v.counters["setpoints"] - before["setpoints"] < 10
+    assert v.counters["setpoints"] - before["setpoints"] < 20
     assert v.state.mode == mode
 
 
