@@ -109,68 +109,40 @@ def _key(value: str) -> bytes:
     return key
 
 
-def _instance(value: str) -> int:
-    try:
-        n = int(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {value!r}") from None
-    if not 0 <= n <= MAX_INSTANCE:
-        raise argparse.ArgumentTypeError(f"must be 0..{MAX_INSTANCE}, got {n}")
-    return n
+def _int_in(lo: int, hi: int | None = None):
+    """An argparse type: an integer in lo..hi (hi None: any >= lo)."""
+    def parse(value: str) -> int:
+        try:
+            n = int(value)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not an integer: {value!r}") from None
+        if n < lo or (hi is not None and n > hi):
+            raise argparse.ArgumentTypeError(f"must be {lo}..{hi}, got {n}" if hi is not None else f"must be >= {lo}, got {n}")
+        return n
+    return parse
 
 
-def _seed(value: str) -> int:
-    try:
-        n = int(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {value!r}") from None
-    if n < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {n}")
-    return n
+def _float_in(lo: float, hi: float = math.inf, lo_open: bool = False):
+    """An argparse type: a finite number in [lo, hi] (``lo_open``: (lo, hi])."""
+    def parse(value: str) -> float:
+        try:
+            x = float(value)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a number: {value!r}") from None
+        low_ok = x > lo if lo_open else x >= lo
+        if not (math.isfinite(x) and low_ok and x <= hi):
+            rng = f"{'(' if lo_open else '['}{lo:g}, {hi:g}]" if math.isfinite(hi) else f"{'>' if lo_open else '>='} {lo:g}"
+            raise argparse.ArgumentTypeError(f"expected a number {rng}, got {value!r}")
+        return x
+    return parse
 
 
-def _sysid(value: str) -> int:
-    try:
-        n = int(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {value!r}") from None
-    if not 1 <= n <= 255:
-        raise argparse.ArgumentTypeError(f"must be 1..255, got {n}")
-    return n
-
-
-def _prob(value: str) -> float:
-    try:
-        p = float(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {value!r}") from None
-    if not 0.0 <= p <= 1.0:
-        raise argparse.ArgumentTypeError(f"--loss must be in [0, 1], got {value}")
-    return p
-
-
-def _nonneg(value: str) -> float:
-    try:
-        x = float(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {value!r}") from None
-    if not (math.isfinite(x) and x >= 0):
-        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {value!r}")
-    return x
-
-
-def _positive(value: str) -> float:
-    x = _nonneg(value)
-    if x <= 0:
-        raise argparse.ArgumentTypeError(f"expected a number > 0, got {value!r}")
-    return x
-
-
-def _speedup(value: str) -> float:
-    x = _positive(value)
-    if x > 1000:
-        raise argparse.ArgumentTypeError(f"must be at most 1000, got {value!r}")
-    return x
+_instance = _int_in(0, MAX_INSTANCE)
+_seed = _int_in(0)
+_sysid = _int_in(1, 255)
+_prob = _float_in(0.0, 1.0)
+_nonneg = _float_in(0.0)
+_speedup = _float_in(0.0, 1000.0, lo_open=True)
 
 
 def build_parser(prog: str = "python -m sim") -> argparse.ArgumentParser:
