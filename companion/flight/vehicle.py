@@ -65,7 +65,7 @@ def recent_wall_s(window_s: float, time_scale: float) -> float:
 #: Later tries of a command answered MAV_RESULT_TEMPORARILY_REJECTED before it counts as refused.
 TEMPORARILY_REJECTED_RETRIES = 3
 #: Takeoff sequences tried when the vehicle disarms itself on the ground before the climb starts.
-TAKEOFF_ATTEMPTS = 3
+TAKEOFF_ATTEMPTS = 5
 
 
 def command_name(cmd: int) -> str:

@@ -166,10 +166,11 @@ async def test_takeoff_survives_the_vehicle_disarming_itself_during_an_outage(ma
     through is refused (disarmed) — the companion arms again instead of giving up."""
     async def outage_after_arming(v):
         await v.wait_until(lambda s: s.armed, 30)
-        v.start_outage(2.5)
+        v.start_outage(4.5)
 
+    # DISARM_DELAY 3 s of vehicle time = 0.3 s of wall time at x10: room for an ACK after re-arming
     res = await run_demo(map1, "ardupilot", speedup("ardupilot"), mission_cfg=cfg("ardupilot"),
-                         vehicle_overrides={"params": {"DISARM_DELAY": 1.0}}, during=outage_after_arming)
+                         vehicle_overrides={"params": {"DISARM_DELAY": 3.0}}, during=outage_after_arming)
     assert res.exit_code == EXIT_OK, res.flight.reason
 
 
