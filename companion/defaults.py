@@ -63,3 +63,13 @@ FUZZ_PORTS: Final = 32
 FUZZ_MAX_TIME_S: Final = 900.0
 SENSED_MAPS: Final = 21                          # bench sensed: a sample of the 210-map suite (every family)
 SENSED_SPEEDUP: Final = 5.0                      # bench sensed: "in the loop at speedup >= 5"
+
+# ---------------------------------------------------------------- a fleet (beeline fly --fleet, demo of a fleet map)
+SEPARATION_M: Final = 5.0                        # least horizontal distance between two vehicles of the fleet
+FLEET_ACCEL_MPS2: Final = 2.5                    # braking used for another vehicle's stopping distance (WPNAV_ACCEL)
+ROUTE_AHEAD_M: Final = 30.0                      # how much of a vehicle's route ahead the ones giving way keep clear
+TRAFFIC_RADIUS_M: Final = 20.0                   # the exclusion around a crewed aircraft that ADS-B reports
+TRAFFIC_LOOKAHEAD_S: Final = 8.0                 # ... stretched along its velocity this far ahead
+TRAFFIC_VERTICAL_M: Final = 150.0                # traffic farther above/below than this is ignored
+TRAFFIC_TIMEOUT_S: Final = 3.0                   # an aircraft not heard for this long is dropped
+GIVE_WAY_TIMEOUT_S: Final = 240.0                # the longest a vehicle waits for others before the stuck rule applies

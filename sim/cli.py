@@ -1,6 +1,7 @@
 """Command line of the mock vehicle (`python -m sim`, `beeline sim`): parse options, run until SIGINT/SIGTERM.
 
-Prints exactly one line on stdout once the socket is bound: "SIM LISTEN HOST PORT". Exit codes:
+Prints exactly one line on stdout once the socket is bound: "SIM LISTEN HOST PORT" (with --vehicles
+N > 1: one "SIM LISTEN HOST PORT SYSID" line per vehicle once all are bound; sim/fleet_cli.py). Exit codes:
 0 after a clean stop, 2 for bad options or unreadable fence / signing-state files — always ONE
 line on stderr naming the option or file (the parser's `error` is overridden: no usage dump).
 The vehicle runs lenient (its own errors are logged, sim/strict.py); with BEELINE_SIM_STRICT=1
@@ -18,12 +19,13 @@ import logging
 import math
 import os
 import re
-import signal
 import sys
 from pathlib import Path
 
+from . import fleet_cli
 from .cli_sensors import add_sensor_options, check_obstacles, sensor_kwargs
 from .fences import FenceError, Origin, load_fence_file
+from .signals import stop_on_signals, until_stopped
 from .signing import SigningStateError
 from .strict import STRICT_ENV, SimulationError
 from .vehicle import DEFAULT_HOME, MockVehicle, VehicleConfig
@@ -198,6 +200,7 @@ def build_parser(prog: str = "python -m sim") -> argparse.ArgumentParser:
     p.add_argument("--fence-capacity", type=_seed, default=None, metavar="N",
                    help="fence items an upload may hold (default: 70 ardupilot, 64 px4); more -> MISSION_ACK NO_SPACE")
     add_sensor_options(p)  # --obstacles, --sensor-*, --no-sensors (sim/cli_sensors.py)
+    fleet_cli.add_fleet_options(p)  # --vehicles, --fleet-spacing, --separation, --traffic (sim/fleet_cli.py)
     p.add_argument("-v", "--verbose", action="count", default=0, help="log more (-v info, -vv debug) to stderr")
     return p
 
@@ -331,28 +334,11 @@ def _file_start(path: str | None) -> tuple[float, float, float, float] | None:
 
 
 async def _serve(cfg: VehicleConfig) -> None:
-    loop = asyncio.get_running_loop()
-    stop = asyncio.Event()
-    installed = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        try:
-            loop.add_signal_handler(sig, stop.set)
-            installed.append(sig)
-        except (NotImplementedError, RuntimeError, ValueError):
-            pass
-    try:
+    with stop_on_signals() as stop:
         async with MockVehicle(cfg) as v:
             host, port = v.listen_address
             print(f"SIM LISTEN {host} {port}", flush=True)
-            waits = [asyncio.ensure_future(stop.wait()), asyncio.ensure_future(v.wait_failed())]
-            try:
-                await asyncio.wait(waits, return_when=asyncio.FIRST_COMPLETED)  # a signal, or (strict) a failure
-            finally:
-                for w in waits:
-                    w.cancel()
-    finally:
-        for sig in installed:
-            loop.remove_signal_handler(sig)
+            await until_stopped(stop, v.wait_failed())  # a signal, or (strict) a failure
 
 
 def main(argv: list[str] | None = None, prog: str = "python -m sim") -> int:
@@ -375,11 +361,15 @@ def main(argv: list[str] | None = None, prog: str = "python -m sim") -> int:
             raise ValueError("--signing-state needs --signing-key")
         cfg = config_from_args(ns)
         _check_files(ns)
+        configs = fleet_cli.fleet_configs(ns, cfg, fleet_cli.load_traffic_option(ns))
     except ValueError as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
     try:
-        asyncio.run(_serve(cfg))
+        if len(configs) == 1:
+            asyncio.run(_serve(configs[0]))
+        else:
+            asyncio.run(fleet_cli.serve(configs, ns.separation, ns.log))
     except (FenceError, SigningStateError, ValueError) as exc:  # a configuration the vehicle refuses
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2

@@ -16,6 +16,7 @@ from .dialects import get_dialect
 from .fences import FenceError
 from .obstacles import normalised_shape, obstacles_from_shapes
 from .peers import MAX_PEERS
+from .traffic import TrafficSet
 
 Address = tuple[str, int]
 
@@ -108,6 +109,9 @@ class VehicleConfig:
     sensor_rate_hz: float = 10.0            # scans per second of vehicle time (both messages' default rate)
     sensor_outage: tuple[float, float] | None = None   # (start_s, duration_s): no sensor messages at all
     sensors: bool = True                    # publish OBSTACLE_DISTANCE and DISTANCE_SENSOR
+    # crewed traffic published as ADSB_VEHICLE, one per present aircraft per period (sim/traffic.py)
+    traffic: TrafficSet | None = None
+    traffic_rate_hz: float = 2.0            # simulated time; the 50 Hz wall cap and link faults apply
 
     def __post_init__(self) -> None:
         get_dialect(self.dialect)
@@ -164,6 +168,9 @@ class VehicleConfig:
         if not isinstance(self.strict, bool):
             raise ValueError(f"strict must be a bool, got {self.strict!r}")
         _check_sensing(self)
+        if self.traffic is not None and not isinstance(self.traffic, TrafficSet):
+            raise ValueError(f"traffic must be a TrafficSet or None, got {type(self.traffic).__name__}")
+        _finite_in(self, "traffic_rate_hz", 0.0, 50.0, lo_open=True)
         for k, v in self.params.items():
             if not isinstance(k, str) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
                 raise ValueError(f"params: {k!r}={v!r} is not NAME=finite number")

@@ -36,6 +36,8 @@ DEFAULT_RATES_HZ: dict[int, float] = {
 }
 # The proximity sensor (sim/proximity.py): one scan feeds both; default rate VehicleConfig.sensor_rate_hz.
 SENSOR_IDS = (M.MAVLINK_MSG_ID_OBSTACLE_DISTANCE, M.MAVLINK_MSG_ID_DISTANCE_SENSOR)
+# Crewed traffic (sim/traffic.py): one ADSB_VEHICLE per present aircraft; rate VehicleConfig.traffic_rate_hz.
+TRAFFIC_IDS = (M.MAVLINK_MSG_ID_ADSB_VEHICLE,)
 NOT_STREAMED_BY = {"ardupilot": M.MAVLINK_MSG_ID_ESTIMATOR_STATUS, "px4": M.MAVLINK_MSG_ID_EKF_STATUS_REPORT}
 ON_REQUEST_ONLY = (M.MAVLINK_MSG_ID_AUTOPILOT_VERSION,)
 
@@ -58,10 +60,13 @@ DATA_STREAMS: dict[int, tuple[int, ...]] = {
 class StreamSchedule:
     """Per message id: the interval (simulated s, None = off) and when it is next due."""
 
-    def __init__(self, dialect_name: str, unsupported_ids: frozenset[int], sensor_rate_hz: float = 10.0):
+    def __init__(self, dialect_name: str, unsupported_ids: frozenset[int], sensor_rate_hz: float = 10.0,
+                 traffic_rate_hz: float = 2.0):
         self.defaults_hz = dict(DEFAULT_RATES_HZ)
         for mid in SENSOR_IDS:  # the proximity sensor's scan rate (VehicleConfig.sensor_rate_hz)
             self.defaults_hz[mid] = sensor_rate_hz
+        for mid in TRAFFIC_IDS:  # ADSB_VEHICLE (VehicleConfig.traffic_rate_hz); unsupported without traffic
+            self.defaults_hz[mid] = traffic_rate_hz
         self.intervals: dict[int, float | None] = {mid: 1.0 / hz for mid, hz in self.defaults_hz.items()}
         self.intervals[NOT_STREAMED_BY[dialect_name]] = None
         for mid in unsupported_ids:

@@ -70,10 +70,14 @@ def messages_for(v: MockVehicle, mid: int) -> list[Any]:
 
 
 def send_message_id(v: MockVehicle, mid: int) -> None:
-    """Send message `mid` now; several messages of one id (DISTANCE_SENSOR x 8) go in one datagram."""
+    """Send message `mid` now; several messages of one id (DISTANCE_SENSOR x 8) go in one datagram
+    (ADSB_VEHICLE: ADSB_PER_DATAGRAM per datagram, ~1.2 kB, under a 1500-byte MTU)."""
     msgs = messages_for(v, mid)
     if len(msgs) == 1:
         v._send_msg(msgs[0])
+    elif mid == M.MAVLINK_MSG_ID_ADSB_VEHICLE:
+        for i in range(0, len(msgs), ADSB_PER_DATAGRAM):
+            v._link.send_many(msgs[i:i + ADSB_PER_DATAGRAM])
     elif msgs:
         v._link.send_many(msgs)
 
@@ -298,6 +302,34 @@ def gen_distance_sensor(v: MockVehicle) -> Any:
     return None if scan is None else v.proximity.distance_sensors(v._mav, scan)
 
 
+ADSB_PER_DATAGRAM = 24
+ADSB_FLAGS = (M.ADSB_FLAGS_VALID_COORDS | M.ADSB_FLAGS_VALID_ALTITUDE | M.ADSB_FLAGS_VALID_HEADING
+              | M.ADSB_FLAGS_VALID_VELOCITY | M.ADSB_FLAGS_VALID_CALLSIGN | M.ADSB_FLAGS_SIMULATED)
+ADSB_SQUAWK_VFR = 1200
+
+
+def _clamp(x: float, lo: int, hi: int) -> int:
+    return max(lo, min(hi, int(round(x))))
+
+
+def gen_adsb_vehicle(v: MockVehicle) -> Any:
+    """One ADSB_VEHICLE per aircraft present now (sim/traffic.py), as an autopilot forwards what its
+    ADS-B receiver hears: geometric altitude AMSL, course over ground, light aircraft, VFR squawk."""
+    traffic = v.config.traffic
+    if traffic is None:
+        return None
+    v._update_traffic_truth()
+    out = []
+    for s in traffic.state_at(v._sim_time_s):
+        a = s.aircraft
+        out.append(v._mav.adsb_vehicle_encode(
+            a.icao, int(round(s.lat_deg * 1e7)), int(round(s.lon_deg * 1e7)), M.ADSB_ALTITUDE_TYPE_GEOMETRIC,
+            _clamp(s.alt_m * 1000, -2**31, 2**31 - 1), int(round(s.heading_deg * 100)) % 36000,
+            _clamp(s.ground_speed_mps * 100, 0, 65535), _clamp(s.climb_mps * 100, -32768, 32767),
+            a.callsign.ljust(8)[:8].encode("ascii"), M.ADSB_EMITTER_TYPE_LIGHT, 1, ADSB_FLAGS, ADSB_SQUAWK_VFR))
+    return out
+
+
 GENERATORS: dict[int, Callable[["MockVehicle"], Any]] = {
     M.MAVLINK_MSG_ID_HEARTBEAT: gen_heartbeat,
     M.MAVLINK_MSG_ID_SYS_STATUS: gen_sys_status,
@@ -319,4 +351,5 @@ GENERATORS: dict[int, Callable[["MockVehicle"], Any]] = {
     M.MAVLINK_MSG_ID_ESTIMATOR_STATUS: gen_estimator_status,
     M.MAVLINK_MSG_ID_OBSTACLE_DISTANCE: gen_obstacle_distance,
     M.MAVLINK_MSG_ID_DISTANCE_SENSOR: gen_distance_sensor,
+    M.MAVLINK_MSG_ID_ADSB_VEHICLE: gen_adsb_vehicle,
 }

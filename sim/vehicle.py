@@ -56,10 +56,11 @@ from .px4_failsafe import Px4Failsafe
 from .signing import SigningGuard
 from .simloop import LOG_RATE_HZ, PHYSICS_DT_S
 from .state import Target, VehicleState
-from .streams import SENSOR_IDS, StreamSchedule
+from .streams import SENSOR_IDS, TRAFFIC_IDS, StreamSchedule
 from .strict import ErrorTrap, SimulationError
 from .thread_runner import ThreadRunner
 from .tracking import Tracker, profile_for
+from .traffic import TrafficTruth
 
 __all__ = ["DEFAULT_HOME", "TRACK_MAX_SAMPLES", "MockVehicle", "SimulationError", "VehicleConfig", "VehicleState"]
 
@@ -125,7 +126,8 @@ class MockVehicle:
         self._px4_extras = Px4Extras()
         self._unsupported_ids = ((frozenset() if self.dialect.streams_fence_status
                                   else frozenset({M.MAVLINK_MSG_ID_FENCE_STATUS}))
-                                 | (frozenset() if config.sensors else frozenset(SENSOR_IDS)))
+                                 | (frozenset() if config.sensors else frozenset(SENSOR_IDS))
+                                 | (frozenset() if config.traffic is not None else frozenset(TRAFFIC_IDS)))
         self._pm = dyn.PointMass(yaw_rad=self._home_yaw_rad)
         self._sim_time_s = 0.0
         self._armed = False
@@ -152,7 +154,10 @@ class MockVehicle:
         self._snapshot = simloop.make_snapshot(self)
         self._track: deque[tuple[float, float, float, float]] = deque(maxlen=config.track_max_samples)
         self._next_log_s = 0.0
-        self._streams = StreamSchedule(self.dialect.name, self._unsupported_ids, config.sensor_rate_hz)
+        self._streams = StreamSchedule(self.dialect.name, self._unsupported_ids, config.sensor_rate_hz,
+                                       config.traffic_rate_hz)
+        self._traffic_truth = (None if config.traffic is None else
+                               TrafficTruth(config.traffic, self.origin.lat_deg, self.origin.lon_deg, self.origin.alt_m))
 
         # I/O
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -234,6 +239,19 @@ class MockVehicle:
     def collision_count(self) -> int:
         """Entries of the true position into an unmapped obstacle (sim/collisions.py)."""
         return self.collisions.collision_count
+
+    @property
+    def min_traffic_distance_m(self) -> float:
+        """Closest horizontal approach (m) of the TRUE position to any present aircraft of
+        `config.traffic`, over the truth samples (LOG_RATE_HZ simulated); inf while none was present."""
+        return self._update_traffic_truth()
+
+    def _update_traffic_truth(self) -> float:
+        if self._traffic_truth is None:
+            return math.inf
+        # the loop thread is the only writer of the track; another thread reads a copy
+        own = self._loop_thread is None or self._loop_thread == threading.get_ident()
+        return self._traffic_truth.consume(reversed(self._track) if own else reversed(list(self._track)))
 
     @property
     def track(self) -> list[tuple[float, float, float, float]]:

@@ -78,11 +78,20 @@ def demo(
         if sensing is None:
             sensing = "sensors" if map_unmapped_count(map) else defaults.FLIGHT_SENSING
         planner_sensing, sensing_fields = flight_sensing(sensing)
+        from companion.fleet.scenario import is_fleet_map
+
+        fleet = is_fleet_map(map)
+        if fleet and sensing == "sensors":
+            raise BeelineError(f"--map {map}: a fleet map flies its known zones only (--sensing sensors is for one vehicle)")
     except BeelineError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     if not quiet and faults != DemoFaults():
         print(f"mock vehicle faults: {faults.describe()}")
+    if fleet:
+        from companion.app.demo_fleet import demo_fleet
+
+        return demo_fleet(map, dialect, sp, out, log, sd, alt_m, then, faults, quiet)
     try:
         mcfg = mission_config(alt_m=alt_m, seed=sd, status=not quiet, time_scale=sp, then=then,
                               planner=flight_planner_config(sensing=planner_sensing), **sensing_fields)

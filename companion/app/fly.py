@@ -44,7 +44,7 @@ def parse_pair(text: str | None, what: str) -> tuple[float, float] | None:
 
 
 def fly(
-    connect: o.Connect,
+    connect: o.FlyConnect = None,
     fences: o.FlyFences = None,
     fences_from_vehicle: o.FencesFromVehicle = False,
     goal: o.FlyGoal = None,
@@ -85,6 +85,8 @@ def fly(
     tlog: o.Tlog = None,
     dry_run: o.DryRun = False,
     plot: o.DryRunPlot = None,
+    fleet: o.Fleet = None,
+    separation: o.Separation = defaults.SEPARATION_M,
 ) -> int:
     """Fly a vehicle around its no-fly zones, streaming cABC setpoints (ArduPilot GUIDED / PX4 OFFBOARD)."""
     import os
@@ -98,8 +100,24 @@ def fly(
     from companion.flight.tlog import tlog_path_for
     from companion.mavlink.link import signing_key_from_text
 
+    fleet_file = None
     try:
         given = [x for x in (goal, goal_ne, mission) if x is not None] + ([1] if mission_from_vehicle else [])
+        if fleet is not None:
+            from companion.fleet.fleet_file import load_fleet_file
+
+            if connect is not None or given:
+                raise BeelineError("--fleet FILE gives every vehicle its connect and goal: not with --connect, --goal, "
+                                   "--goal-ne, --mission or --mission-from-vehicle")
+            for name, bad in (("--dry-run", dry_run), ("--show-route", show_route), ("--tlog", tlog is not None),
+                              ("--signing-state", signing_state is not None), ("--target-system", target_system is not None)):
+                if bad:
+                    raise BeelineError(f"{name} is for one vehicle: not with --fleet")
+            fly_input.check_range(separation, "--separation", 0.5, 1000.0, unit="m")
+            fleet_file = load_fleet_file(fleet)
+            connect = fleet_file.vehicles[0].connect
+        elif connect is None:
+            raise BeelineError("give --connect URL (the vehicle's MAVLink link), or --fleet FILE for several vehicles")
         if len(given) > 1:
             raise BeelineError("give only one of --goal, --goal-ne, --mission, --mission-from-vehicle")
         if fences is not None and fences_from_vehicle:
@@ -157,6 +175,10 @@ def fly(
     except (BeelineError, ValueError, OSError) as exc:
         print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    if fleet_file is not None:
+        from companion.app.fly_fleet import run_fleet
+
+        return run_fleet(opts, fleet_file, separation)
     return run_flight(opts, plot)
 
 

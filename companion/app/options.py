@@ -19,6 +19,14 @@ from companion import defaults
 # ---------------------------------------------------------------- shared
 Connect = Annotated[str, typer.Option(
     help="MAVLink connection: udpin:0.0.0.0:14550, udpout:HOST:PORT, tcp:HOST:PORT, /dev/ttyUSB0,57600.")]
+FlyConnect = Annotated[Optional[str], typer.Option(
+    help="MAVLink connection: udpin:0.0.0.0:14550, udpout:HOST:PORT, tcp:HOST:PORT, /dev/ttyUSB0,57600 "
+         "(or --fleet FILE).")]
+Fleet = Annotated[Optional[str], typer.Option(
+    help="Fly several vehicles at once: a fleet file (JSON: each vehicle's connect and goal or mission; "
+         "see docs/fleet.md). Replaces --connect and the goal options.")]
+Separation = Annotated[float, typer.Option(
+    help="Fleet: least horizontal distance between two vehicles, metres (a fleet file's separation_m wins).")]
 SigningKey = Annotated[Optional[str], typer.Option(help="MAVLink 2 signing key: 64 hex digits or a passphrase.")]
 
 # ---------------------------------------------------------------- plan

@@ -24,7 +24,9 @@ from companion.flight import transfer
 from companion.flight.errors import FenceError, FlightError
 from companion.flight.flightlog import FlightLog
 from companion.flight.mission import MissionConfig, MissionResult, MissionRunner
+from companion.flight.planner_worker import PlannerPool
 from companion.flight.vehicle import Vehicle
+from companion.flight.world_feed import WorldFeed
 from companion.geo.fences import FenceSet
 from companion.geo.frames import LocalFrame
 from companion.mavlink.errors import LinkError
@@ -181,11 +183,14 @@ async def _legs(opts: FlyOptions, vehicle: Vehicle, fences: FenceSet) -> Legs:
 
 
 async def fly_async(opts: FlyOptions, fences: FenceSet | None = None, on_ready: Callable[[Vehicle], None] | None = None,
-                    running: dict | None = None) -> MissionResult:
+                    running: dict | None = None, feed: WorldFeed | None = None,
+                    pool: PlannerPool | None = None) -> MissionResult:
     """Fly once; returns the result (``exit_code`` inside). Bad input raises BeelineError.
 
     ``running``: a dict that receives ``"runner"`` (the :class:`MissionRunner`) once the flight starts,
-    so a caller interrupted by Ctrl-C can still print the summary."""
+    so a caller interrupted by Ctrl-C can still print the summary. ``feed``: moving obstacles from
+    outside the flight (companion/flight/world_feed.py; a fleet's member feed); ``pool``: planner
+    processes shared with other flights (a fleet)."""
     scale = opts.mission_cfg.time_scale
     link_cfg = LinkConfig(url=opts.connect, signing_key=opts.signing_key, source_system=opts.sysid,
                           target_system=opts.target_system, target_component=opts.target_component,
@@ -238,7 +243,7 @@ async def fly_async(opts: FlyOptions, fences: FenceSet | None = None, on_ready: 
                     return res
                 if on_ready:
                     on_ready(vehicle)
-                runner = MissionRunner(vehicle, fs, legs, opts.mission_cfg, flog, leg_alts_m=alts)
+                runner = MissionRunner(vehicle, fs, legs, opts.mission_cfg, flog, leg_alts_m=alts, feed=feed, pool=pool)
                 if running is not None:
                     running["runner"] = runner
                 if opts.show_route:

@@ -193,6 +193,8 @@ class MissionRunner(PlanLoop):
     def _finish(self) -> None:
         r = self.result
         v = self.vehicle
+        if self.feed is not None:
+            self.feed.ended()
         r.track_ne = np.asarray(self._track, dtype=float).reshape(-1, 2)
         r.path_length_m = path_length(r.track_ne)
         r.flight_time_s = 0.0 if self._t_start is None else time.monotonic() - self._t_start

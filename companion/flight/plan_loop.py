@@ -13,6 +13,13 @@ right before the step is re-checked, so a target is never streamed into space a 
 shows occupied; while the vehicle flies to a target, new readings that block it stop it there.
 No reading for ``stale_s``: hold (like an untrusted position) and say why; resume when they come
 back, :class:`~companion.flight.errors.SensorsLost` (exit 11) after ``give_up_s``.
+
+Moving obstacles (``feed``, a :class:`~companion.flight.world_feed.WorldFeed`: a fleet's other
+vehicles, ADS-B traffic): refreshed into the world before every step and again right before the
+re-check, and published with no ``await`` between the re-check and the stream; a vehicle held
+inside one moves just out of it (a *give-way* target, checked like any other) or holds; while
+another's obstacle is near, the vehicle is waiting, not stuck; while it flies to a target, a
+moving obstacle that comes to block the way stops it there.
 """
 
 from __future__ import annotations
@@ -32,14 +39,15 @@ from companion.flight.flightlog import FlightLog
 from companion.flight.gcs import INFO, WARNING, GcsReporter
 from companion.flight.mission_config import MissionConfig, leg_altitudes
 from companion.flight.mission_result import MissionResult
-from companion.flight.planner_worker import PlannerWorker
+from companion.flight.planner_worker import PlannerPool, PlannerWorker
 from companion.flight.vehicle import Vehicle
+from companion.flight.world_feed import WorldFeed
 from companion.geo.fences import FenceSet
 from companion.geo.obstacles import ObstacleSet
 from companion.planning.planner import check_scenario
 from companion.sensing.pose import PoseHistory
 from companion.sensing.sensed_world import SensorFeed
-from companion.world import World
+from companion.world import World, WorldDelta, is_moving_id
 
 log = logging.getLogger("companion.flight.mission")  # the mission's log records keep their name
 
@@ -50,7 +58,8 @@ class PlanLoop:
 
     def __init__(self, vehicle: Vehicle, fences: FenceSet, legs_ne: np.ndarray, cfg: MissionConfig,
                  flightlog: FlightLog | None = None, on_takeoff: Callable[[], None] | None = None,
-                 leg_alts_m: Sequence[float | None] | None = None, gcs: GcsReporter | None = None) -> None:
+                 leg_alts_m: Sequence[float | None] | None = None, gcs: GcsReporter | None = None,
+                 feed: WorldFeed | None = None, pool: PlannerPool | None = None) -> None:
         self.vehicle = vehicle
         self.fences = fences
         self.legs = np.asarray(legs_ne, dtype=float).reshape(-1, 2)
@@ -62,7 +71,8 @@ class PlanLoop:
         self.world = World.from_fences(fences, margin_m=cfg.margin_m)
         self.breach = BreachWatch(ObstacleSet.from_fences(fences, margin_m=0.0), vehicle.target)
         self.bounds = fences.bounds
-        self.planner = PlannerWorker(self.world.obstacles, cfg.planner, self.bounds, cfg.seed, use_process=cfg.planner_process)
+        self.planner = PlannerWorker(self.world.obstacles, cfg.planner, self.bounds, cfg.seed, use_process=cfg.planner_process,
+                                     pool=pool)
         self.result = MissionResult(legs=len(self.legs), dialect=vehicle.dialect.name, origin_source=vehicle.origin_source,
                                     time_scale=cfg.time_scale)
         self.stuck = StuckDetector(cfg.failsafe, clock=lambda: time.monotonic() * cfg.time_scale)
@@ -78,6 +88,10 @@ class PlanLoop:
         self.gcs = gcs if gcs is not None else GcsReporter(getattr(vehicle, "link", None), legs=len(self.legs))
         #: The proximity sensors' feed into :attr:`world` (None: no sensing, the flight as before).
         self.sensing: SensorFeed | None = None
+        #: Moving obstacles from outside the flight (a fleet's other vehicles, traffic); None: none.
+        self.feed = feed
+        self._waiting: str | None = None
+        self._giving_way = False
         if cfg.sensors is not None:
             self.sensing = SensorFeed(cfg.sensors, PoseHistory(cfg.sensors.pose_gap_s), self.flog,
                                       start_s=vehicle.vehicle_time_s())
@@ -121,7 +135,8 @@ class PlanLoop:
         """Drop what has expired and send the planner worker the world's changes since its version
         (nothing when the world did not change) — before every planning step."""
         self.world.expire(self.vehicle.vehicle_time_s())
-        if await self.planner.update(self.world) is not None:
+        delta = await self.planner.update(self.world)
+        if delta is not None and not _only_moving(delta):
             # the world changed (an obstacle found or gone): the route and its length did too, so
             # progress along it is measured afresh — as the planner does with its goal term
             self.stuck.route_changed()
@@ -137,6 +152,62 @@ class PlanLoop:
             check_scenario(self.obstacles, leg, leg, self.bounds)
             check_scenario(raw if i == 0 else self.obstacles, prev, prev, self.bounds)
             prev = leg
+
+    def _refresh_feed(self) -> bool:
+        """Bring the moving obstacles into the world as they are now (True: it changed)."""
+        if self.feed is None:
+            return False
+        return self.feed.refresh(self.world, self.vehicle.vehicle_time_s())
+
+    def _stream(self, current: np.ndarray, target: np.ndarray, alt_m: float) -> None:
+        """Stream ``target`` and publish it to the feed at once (no ``await`` since the re-check)."""
+        self.vehicle.set_setpoint(target, alt_m)
+        if self.feed is not None:
+            self.feed.commit(current, target)
+
+    def _hold_for_feed(self, current: np.ndarray) -> None:
+        """Hold where the vehicle is (guided) and say so to the feed."""
+        v = self.vehicle
+        if v.commanding:
+            v.hold_here()
+            if self.feed is not None:
+                self.feed.commit(current, current)
+
+    async def _give_way(self, cur: np.ndarray, alt_m: float, period: float) -> bool:
+        """Inside a moving obstacle: fly the feed's give-way target (if its step is clear), else
+        hold; True when the planning step is to be skipped."""
+        feed = self.feed
+        if feed is None or not feed.inside:
+            self._giving_way = False
+            return False
+        self.stuck.reset()
+        target = feed.give_way(self.world, cur)
+        clear = target is not None and self.step_is_clear(cur, target)
+        if not self._giving_way:
+            self._event("give_way", inside=list(feed.inside), target_ne=None if not clear else target)
+            self._giving_way = True
+        self.flog.write("cycle", leg=self._leg, pos_ne=cur, target_ne=target if clear else None, give_way=list(feed.inside),
+                        mode=self.vehicle.state.mode)
+        if not clear or not self.vehicle.commanding:
+            self._hold_for_feed(cur)
+            await asyncio.sleep(period)
+            return True
+        assert target is not None
+        self._stream(cur, target, alt_m)
+        self.result.targets_ne.append([float(x) for x in target])
+        await self._wait_arrival(target)
+        return True
+
+    def _observe_waiting(self, cur: np.ndarray) -> None:
+        """While another's obstacle is near, waiting is not being stuck (up to the feed's limit)."""
+        why = None if self.feed is None else self.feed.waiting(cur, self.vehicle.vehicle_time_s())
+        if why is not None:
+            self.stuck.reset()
+            if self._waiting is None:
+                self._event("waiting", near=why)
+        elif self._waiting is not None:
+            self._event("waiting_over")
+        self._waiting = why
 
     def step_is_clear(self, a: np.ndarray, b: np.ndarray) -> bool:
         """The last line of defence before a target is streamed: the planner's own rule
@@ -161,6 +232,8 @@ class PlanLoop:
         retries_left = cfg.failsafe.stuck_retries
         self.stuck.reset()
         period = 1.0 / (cfg.rate_hz * cfg.time_scale)
+        if self.feed is not None:
+            self.feed.start_leg(goal, self.world.fences, self.bounds)
         while True:
             await self._until_commanding()
             if v.position_age_s() > max(1.0 / cfg.time_scale, 0.2):
@@ -193,11 +266,17 @@ class PlanLoop:
                     retries_left = await self._stuck(stuck, retries_left, alt_m)
                 await asyncio.sleep(period)
                 continue
+            if self.feed is not None:
+                self._refresh_feed()
+                if await self._give_way(cur, alt_m, period):
+                    previous = None
+                    continue
             self._fuse_s = 0.0
             self._fuse()
             await self._sync_world()
             step = await self.planner.step(goal, cur, previous)
             self._fuse()  # what arrived during the step: the re-check below sees it
+            self._refresh_feed()  # where the others are now: no await from here to the stream
             # progress along the planner's own route measure when it has one (guided), else
             # the straight line: leaving a cup moves away from the goal but closer along the route
             progress = step.cost_to_go_m if math.isfinite(step.cost_to_go_m) else d
@@ -216,10 +295,11 @@ class PlanLoop:
             else:
                 self.stuck.feasible(progress)
                 if v.commanding:
-                    v.set_setpoint(step.next_ne, alt_m)
+                    self._stream(cur, step.next_ne, alt_m)
                     self.result.targets_ne.append([float(x) for x in step.next_ne])
                     previous = cur
                     await self._wait_arrival(step.next_ne)
+            self._observe_waiting(cur)
             reason = self.stuck.stuck_reason()
             if reason is not None:
                 retries_left = await self._stuck(reason, retries_left, alt_m)
@@ -316,6 +396,12 @@ class PlanLoop:
                     self.flog.write("event", event="sensed_blocked", target_ne=target)
                     v.hold_here()
                     return
+            if self._refresh_feed() and not self.step_is_clear(v.position_ne(), target):
+                # another vehicle or an aircraft now blocks the way to the target: stop here, replan
+                pos = v.position_ne()
+                self.flog.write("event", event="moving_blocked", target_ne=target, pos_ne=pos)
+                self._hold_for_feed(pos)
+                return
             if float(np.hypot(*(target - v.position_ne()))) <= cfg.acceptance_m:
                 return
             if time.monotonic() - t0 > cfg.stale_s / cfg.time_scale:
@@ -347,3 +433,9 @@ class PlanLoop:
         self._event("retry")
         return retries_left - 1
 
+
+
+def _only_moving(delta: WorldDelta) -> bool:
+    """The delta only moved the moving obstacles (others, traffic): the route to the goal over
+    what stays put is the same, so progress is not measured afresh."""
+    return delta.fences is None and all(is_moving_id(o.id) for o in delta.added) and all(is_moving_id(k) for k in delta.removed)

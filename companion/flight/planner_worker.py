@@ -21,6 +21,11 @@ the planner in **one spawned worker process** owned by the mission runner:
   ``close``, so the worker binds itself to its parent (:func:`companion.procguard.bind_to_parent`:
   PR_SET_PDEATHSIG on Linux, a parent-pid watchdog everywhere) and ends with it.
 
+A fleet (companion/fleet/runner.py) shares one :class:`PlannerPool` of a few such processes:
+each member's planner lives in one of them (its world replica and generator with it), keyed by
+a flight id, so its steps and deltas still run in order and the results are the same as with a
+process of its own.
+
 With ``use_process=False`` (or when the process cannot be started: a sandbox without
 ``fork``/semaphores) the same steps run in a worker thread (``asyncio.to_thread``). Both ways
 draw from one generator per flight seeded with ``seed`` and build the same planner, so the same
@@ -75,6 +80,8 @@ class _PlanState:
 
 #: The worker process's state (set by :func:`_init_worker`; one flight per process).
 _STATE: _PlanState | None = None
+#: A pool worker's flights (:class:`PlannerPool`): flight id -> state.
+_STATES: dict[str, _PlanState] = {}
 
 
 def _init_worker(obstacles: ObstacleSet | World, config: PlannerConfig, bounds: Bounds | None, seed: int,
@@ -90,6 +97,61 @@ def _init_worker(obstacles: ObstacleSet | World, config: PlannerConfig, bounds: 
 
 def _worker_pid() -> int:
     return os.getpid()
+
+
+def _init_pool_worker(parent_pid: int | None = None, pdeathsig: bool = False) -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if parent_pid is not None:
+        bind_to_parent(parent_pid, pdeathsig=pdeathsig)
+
+
+def _pool_register(key: str, obstacles: ObstacleSet | World, config: PlannerConfig, bounds: Bounds | None,
+                   seed: int) -> int:
+    _STATES[key] = _PlanState(obstacles, config, bounds, seed)
+    return os.getpid()
+
+
+def _pool_step(key: str, goal_ne: np.ndarray, current_ne: np.ndarray, previous_ne: np.ndarray | None) -> Step:
+    return _STATES[key].step(goal_ne, current_ne, previous_ne)
+
+
+def _pool_apply(key: str, delta: WorldDelta) -> int:
+    return _STATES[key].apply(delta)
+
+
+def _pool_drop(key: str) -> None:
+    _STATES.pop(key, None)
+
+
+class PlannerPool:
+    """``workers`` planner processes shared by several flights (a fleet). Each flight is placed
+    on one of them, round robin, and stays there; :meth:`close` stops them all."""
+
+    def __init__(self, workers: int, start_method: str = "spawn") -> None:
+        self.workers = max(1, int(workers))
+        self.start_method = start_method
+        self._executors: list[concurrent.futures.ProcessPoolExecutor | None] = [None] * self.workers
+        self._placed = 0
+
+    def place(self) -> tuple[concurrent.futures.ProcessPoolExecutor, str]:
+        """The executor (one process, tasks in order) for a new flight, and the flight's id."""
+        i = self._placed % self.workers
+        self._placed += 1
+        ex = self._executors[i]
+        if ex is None:
+            ctx = multiprocessing.get_context(self.start_method)
+            ex = self._executors[i] = concurrent.futures.ProcessPoolExecutor(
+                max_workers=1, mp_context=ctx, initializer=_init_pool_worker, initargs=(os.getpid(), pdeathsig_safe()))
+        return ex, f"flight-{self._placed}"
+
+    def close(self) -> None:
+        for i, ex in enumerate(self._executors):
+            self._executors[i] = None
+            if ex is not None:
+                try:
+                    ex.shutdown(wait=True, cancel_futures=True)
+                except Exception as exc:  # noqa: BLE001 — cleanup
+                    log.warning("planner pool shutdown: %s", exc)
 
 
 def _worker_step(goal_ne: np.ndarray, current_ne: np.ndarray, previous_ne: np.ndarray | None) -> Step:
@@ -112,8 +174,11 @@ class PlannerWorker:
     """
 
     def __init__(self, obstacles: ObstacleSet, config: PlannerConfig, bounds: Bounds | None, seed: int,
-                 use_process: bool = True, start_method: str = "spawn") -> None:
+                 use_process: bool = True, start_method: str = "spawn", pool: PlannerPool | None = None) -> None:
         self._args = (obstacles, config, bounds, seed)
+        #: a shared pool (a fleet): this flight's planner lives in one of its processes under ``_key``
+        self._shared = pool if use_process else None
+        self._key: str | None = None
         self.use_process = use_process
         self.start_method = start_method
         self._pool: concurrent.futures.ProcessPoolExecutor | None = None
@@ -133,6 +198,13 @@ class PlannerWorker:
 
         The first :meth:`step` (or :meth:`wait_ready`) waits until it is up."""
         if self._pool is not None or self.mode == "thread":
+            return
+        if self._shared is not None:
+            try:
+                self._pool, self._key = self._shared.place()
+                self._ready = self._pool.submit(_pool_register, self._key, self._mirror, *self._args[1:])
+            except (OSError, ValueError, NotImplementedError, ImportError, RuntimeError) as exc:
+                self._to_thread(f"cannot start a planner process ({type(exc).__name__}: {exc})")
             return
         try:
             ctx = multiprocessing.get_context(self.start_method)
@@ -159,6 +231,12 @@ class PlannerWorker:
     def close(self) -> None:
         """Stop the worker process and wait for it to exit (idempotent)."""
         pool, self._pool = self._pool, None
+        if pool is not None and self._key is not None:  # a shared pool's process: only forget this flight
+            try:
+                pool.submit(_pool_drop, self._key)
+            except Exception:  # noqa: BLE001 — the pool is closing anyway
+                pass
+            return
         if pool is not None:
             try:
                 pool.shutdown(wait=True, cancel_futures=True)
@@ -190,6 +268,8 @@ class PlannerWorker:
             if self.mode == "process" and self._pool is not None:
                 loop = asyncio.get_running_loop()
                 try:
+                    if self._key is not None:
+                        return await loop.run_in_executor(self._pool, _pool_step, self._key, goal, cur, prev)
                     return await loop.run_in_executor(self._pool, _worker_step, goal, cur, prev)
                 except BrokenProcessPool as exc:
                     # The generator's state died with the process: a fresh one keeps the vehicle
@@ -226,7 +306,10 @@ class PlannerWorker:
             if self.mode == "process" and self._pool is not None:
                 loop = asyncio.get_running_loop()
                 try:
-                    await loop.run_in_executor(self._pool, _worker_apply, delta)
+                    if self._key is not None:
+                        await loop.run_in_executor(self._pool, _pool_apply, self._key, delta)
+                    else:
+                        await loop.run_in_executor(self._pool, _worker_apply, delta)
                 except BrokenProcessPool as exc:  # the next step falls back to a thread on the mirror
                     self._to_thread(f"the planner process died ({exc})")
                     _, config, bounds, seed = self._args

@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from companion.geo.obstacles import ObstacleSet
+from companion.world.obstacle import is_moving_id
 
 Bounds = tuple[float, float, float, float]
 
@@ -31,6 +32,7 @@ class KnownObstacles:
         self.sensing = sensing
         self.obstacles = ObstacleSet()
         self.mask = np.zeros(0, dtype=bool)
+        self._static = np.zeros(0, dtype=bool)
         self._keys: tuple[str, ...] = ()
         self._digests: tuple[str, ...] = ()
         self._area = ""
@@ -53,7 +55,9 @@ class KnownObstacles:
         self._keys, self._digests, self._area = keys, digests, area
         if self.sensing == "known":
             self._learned = set(keys)
-        self.mask = np.array([k in self._learned for k in keys], dtype=bool)
+        # moving obstacles (other vehicles, traffic) constrain a step but never the route to the goal
+        self._static = np.array([not is_moving_id(k) for k in keys], dtype=bool)
+        self.mask = np.array([k in self._learned for k in keys], dtype=bool) & self._static
         self._set = None
         return self._signature() != before
 
@@ -61,7 +65,7 @@ class KnownObstacles:
         """Learn the obstacles whose inflated shape meets the region ``box``."""
         if self.sensing == "known":
             return False
-        new = self.obstacles.visible_mask(box) & ~self.mask
+        new = self.obstacles.visible_mask(box) & ~self.mask & self._static
         if not new.any():
             return False
         self.mask |= new

@@ -14,6 +14,14 @@ from companion.world.shape import Shape
 #: ADS-B traffic, or another vehicle of the fleet.
 Source = Literal["fence", "sensor", "traffic", "fleet"]
 SOURCES: tuple[str, ...] = ("fence", "sensor", "traffic", "fleet")
+#: Ids of obstacles that move (another vehicle of the fleet, ADS-B traffic): constraints of the
+#: next step, never part of the route to the goal (companion/planning/memory.py).
+MOVING_ID_PREFIXES: tuple[str, ...] = ("fleet:", "traffic:")
+
+
+def is_moving_id(obstacle_id: str) -> bool:
+    """True for the id of a moving obstacle (see :data:`MOVING_ID_PREFIXES`)."""
+    return obstacle_id.startswith(MOVING_ID_PREFIXES)
 
 
 @dataclass(frozen=True, eq=False)

@@ -141,6 +141,9 @@ def load_scenario(path: str, obj: object, origin: LocalFrame | None) -> FenceSet
     read_unmapped(path, obj)  # validated with the file, but never a zone: the companion must not know them
     zones = [rect_zone(*_box(path, f"obstacles[{i}]", o), name=f"obstacle {i}") for i, o in enumerate(obstacles)]
     zones += [_zone(path, f"zones[{i}]", z) for i, z in enumerate(extra)]
+    from companion.fleet.scenario import read_fleet
+
+    read_fleet(path, obj)  # the fleet keys (vehicles, separation_m, traffic), validated with the file
     pts: dict[str, np.ndarray | None] = {}
     for key in ("start", "goal"):
         if obj.get(key) is None:

@@ -1,0 +1,1 @@
+"""The fleet: several vehicles flown by one companion (issue 13)."""

@@ -1,0 +1,44 @@
+"""How a fleet keeps apart: :class:`FleetConfig` (distances in metres, times in vehicle seconds)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from companion import defaults
+from companion.errors import ConfigError
+
+
+@dataclass(frozen=True, slots=True)
+class FleetConfig:
+    """The separation rules every member of a fleet plans with (companion/fleet/separation.py).
+
+    ``separation_m`` is the least horizontal distance between two vehicles; another vehicle is
+    an obstacle of radius ``separation_m`` plus its stopping distance at ``accel_mps2`` around
+    the segment from its measured position to its current target. A vehicle of lower rank
+    (priority, then sysid) also keeps ``route_ahead_m`` of a higher one's route clear — the
+    right of way. ADS-B traffic is a ``traffic_radius_m`` obstacle stretched ``traffic_lookahead_s``
+    along its velocity; aircraft more than ``traffic_vertical_m`` above or below are ignored."""
+
+    separation_m: float = defaults.SEPARATION_M
+    accel_mps2: float = defaults.FLEET_ACCEL_MPS2
+    route_ahead_m: float = defaults.ROUTE_AHEAD_M
+    traffic_radius_m: float = defaults.TRAFFIC_RADIUS_M
+    traffic_lookahead_s: float = defaults.TRAFFIC_LOOKAHEAD_S
+    traffic_vertical_m: float = defaults.TRAFFIC_VERTICAL_M
+    traffic_timeout_s: float = defaults.TRAFFIC_TIMEOUT_S
+    give_way_timeout_s: float = defaults.GIVE_WAY_TIMEOUT_S
+
+    def __post_init__(self) -> None:
+        for name in ("separation_m", "accel_mps2", "traffic_radius_m", "traffic_timeout_s", "give_way_timeout_s"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ConfigError(f"{name} must be a number > 0, got {v!r}")
+        for name in ("route_ahead_m", "traffic_lookahead_s", "traffic_vertical_m"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ConfigError(f"{name} must be a number >= 0, got {v!r}")
+
+    def stopping_m(self, speed_mps: float) -> float:
+        """Distance to brake from ``speed_mps`` at :attr:`accel_mps2` (v² / 2a)."""
+        return float(speed_mps) ** 2 / (2.0 * self.accel_mps2)

@@ -1,0 +1,142 @@
+"""The other vehicles of a fleet as obstacles of one member's world (pure functions).
+
+Safety (every pair, both ways): another member is a *capsule* — the segment from its measured
+position to its current target, grown by ``separation_m`` plus its stopping distance. Every
+target a member streams is checked against the others' capsules the moment it is streamed (one
+event loop: the check and the publication are one step), so any two members' capsules are kept
+apart, and each vehicle flies inside its own.
+
+Right of way (liveness): a member of lower rank (companion/fleet/board.py) also keeps clear the
+*way* of every higher one: the first ``route_ahead_m`` of its route ahead (target, then the
+shortest route over the fences to its goal), grown the same way. Two vehicles meeting head-on in
+a corridor therefore never both wait: the lower one stands aside (or backs out) until the higher
+one's way no longer covers it. A member caught inside a way or a capsule gets a *give-way* target
+just outside it instead of a planned step (:func:`give_way_target`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+import shapely.ops
+from shapely.geometry import LineString, Point, Polygon
+
+from companion.fleet.board import ENDED, Member
+from companion.fleet.config import FleetConfig
+from companion.geo.obstacles import ObstacleSet
+from companion.world import Shape
+
+#: Quarter-circle segments of a buffered capsule (8 per half circle: the polygon lies inside the
+#: true round cap by at most r·(1 − cos 11.25°) = 2 % of r, so the radius is grown by that).
+_QUAD_SEGS = 4
+_INSCRIBED = float(np.cos(np.pi / (4 * _QUAD_SEGS)))
+
+
+@dataclass(frozen=True, eq=False)
+class Moving:
+    """A moving obstacle for one member: its world id, the raw shape (the member's frame) and
+    the shapely geometry of it (for containment and give-way)."""
+
+    id: str
+    shape: Shape
+    geom: Polygon
+    kind: str  # "capsule", "way" or "traffic"
+
+
+def capsule(a: np.ndarray, b: np.ndarray, radius_m: float) -> tuple[Shape, Polygon]:
+    """The segment ``a``–``b`` (2,) grown by ``radius_m``: a circle when the two are within 5 cm
+    (grown by their distance), else a polygon that contains the true capsule. The shapely
+    geometry (containment, give-way) contains the shape too."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    d = float(np.hypot(*(b - a)))
+    if d < 0.05:
+        r = radius_m + d
+        return Shape.circle(float(a[0]), float(a[1]), r), Point(a).buffer(r / float(np.cos(np.pi / 64)), quad_segs=16)
+    return polyline(np.vstack([a, b]), radius_m)
+
+
+def polyline(points: np.ndarray, radius_m: float) -> tuple[Shape, Polygon]:
+    """A polyline (K, 2) grown by ``radius_m`` as one simple polygon containing the true buffer."""
+    geom = LineString(np.asarray(points, dtype=float)).buffer(radius_m / _INSCRIBED, quad_segs=_QUAD_SEGS)
+    if not isinstance(geom, Polygon):  # a self-touching route: its hull still contains it
+        geom = geom.convex_hull
+    geom = Polygon(geom.exterior)  # no holes: a route that loops closes the loop
+    ring = np.asarray(geom.exterior.coords)[:-1]
+    return Shape.polygon(ring), geom
+
+
+def route_ahead(pos: np.ndarray, target: np.ndarray | None, path: np.ndarray | None, length_m: float) -> np.ndarray:
+    """The first ``length_m`` of the polyline position → target → ``path`` (K, 2) (all fleet frame)."""
+    pts = [np.asarray(pos, dtype=float)]
+    if target is not None:
+        pts.append(np.asarray(target, dtype=float))
+    if path is not None and len(path):
+        pts.extend(np.asarray(path, dtype=float).reshape(-1, 2))
+    line = np.vstack(pts)
+    out = [line[0]]
+    left = float(length_m)
+    for p, q in zip(line[:-1], line[1:]):
+        seg = float(np.hypot(*(q - p)))
+        if seg <= 1e-9:
+            continue
+        if seg >= left:
+            out.append(p + (q - p) * (left / seg))
+            break
+        out.append(q)
+        left -= seg
+    return np.vstack(out) if len(out) > 1 else np.vstack([line[0], line[0]])
+
+
+def member_obstacles(me: Member, others: list[Member], cfg: FleetConfig) -> list[Moving]:
+    """The capsules of every other member and the ways of those that outrank ``me``, in ``me``'s
+    planning frame. A member that ended its flight on the ground is none (the others fly over
+    it at their altitude: separation is a 3-D distance); a lost one stays where it was last seen,
+    with the target it was last given."""
+    out: list[Moving] = []
+    for o in others:
+        s = o.read()
+        if s is None:
+            continue
+        shift = -me.offset
+        pos = s.pos + shift
+        radius = cfg.separation_m + cfg.stopping_m(float(np.hypot(*s.vel)))
+        if o.status == ENDED:
+            continue  # landed at the end of its flight: the others pass over it at their altitude
+        target = None if o.target is None else o.target + shift
+        shape, geom = capsule(pos, pos if target is None else target, radius)
+        out.append(Moving(f"fleet:{o.sysid}:capsule", shape, geom, "capsule"))
+        if o.rank < me.rank and o.route is not None and s.airborne:
+            route = route_ahead(pos, target, o.route + shift, cfg.route_ahead_m)
+            shape, geom = polyline(route, radius)
+            out.append(Moving(f"fleet:{o.sysid}:way", shape, geom, "way"))
+    return out
+
+
+def containing(moving: list[Moving], point: np.ndarray) -> list[Moving]:
+    """The obstacles whose raw shape holds ``point`` (2,)."""
+    p = Point(np.asarray(point, dtype=float))
+    return [m for m in moving if m.geom.covers(p)]
+
+
+def give_way_target(point: np.ndarray, inside: list[Moving], obstacles: ObstacleSet, clearance_m: float,
+                    samples: int = 96) -> np.ndarray | None:
+    """The nearest point just outside every shape of ``inside`` (by ``clearance_m``: the margin
+    and a metre) that a straight, clear step of ``obstacles``' rule reaches from ``point``
+    (2,); None when there is none (hold)."""
+    if not inside:
+        return None
+    union = shapely.union_all([m.geom for m in inside]).buffer(clearance_m, quad_segs=8)
+    rings = [union.exterior] if isinstance(union, Polygon) else [g.exterior for g in union.geoms]
+    cand = []
+    for ring in rings:
+        cand.append(np.asarray([ring.interpolate(t, normalized=True).coords[0] for t in np.linspace(0, 1, samples,
+                                                                                                  endpoint=False)]))
+        near = shapely.ops.nearest_points(ring, Point(point))[0]
+        cand.append(np.asarray(near.coords))
+    pts = np.vstack(cand)
+    pts = pts[np.argsort(np.hypot(*(pts - point).T), kind="stable")]
+    ok = obstacles.steps_valid(np.asarray(point, dtype=float), pts)
+    hit = np.flatnonzero(ok)
+    return None if not len(hit) else pts[hit[0]].copy()

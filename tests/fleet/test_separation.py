@@ -1,0 +1,114 @@
+"""The fleet's shapes against shapely: capsules and ways contain the true buffers, the route
+ahead is cut at its length, give-way targets leave every shape and are clear steps."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from shapely.geometry import LineString, Point
+
+from companion.fleet.board import FleetBoard, Sample
+from companion.fleet.config import FleetConfig
+from companion.fleet.separation import capsule, containing, give_way_target, member_obstacles, polyline, route_ahead
+from companion.geo.obstacles import ObstacleSet
+
+coord = st.floats(-100, 100, allow_nan=False)
+
+
+@settings(max_examples=60, deadline=None)
+@given(ax=coord, ay=coord, bx=coord, by=coord, r=st.floats(0.5, 20))
+def test_capsule_contains_the_true_buffer(ax, ay, bx, by, r):
+    shape, geom = capsule(np.array([ax, ay]), np.array([bx, by]), r)
+    true = LineString([(ax, ay), (bx, by)]).buffer(r, quad_segs=64) if (ax, ay) != (bx, by) else Point(ax, ay).buffer(r, quad_segs=64)
+    assert geom.buffer(1e-6).covers(true.buffer(-1e-3 * r))
+    # and not much more: within 3 % of the radius
+    assert geom.difference(true.buffer(0.03 * r + 1e-6)).area < 1e-6
+    assert shape.kind in ("circle", "polygon")
+
+
+def test_polyline_is_one_simple_polygon_even_for_a_loop():
+    shape, geom = polyline(np.array([[0, 0], [10, 0], [10, 10], [0, 10], [0, 0.5]]), 3.0)
+    assert geom.is_valid and not geom.interiors
+    assert geom.covers(Point(5, 5))  # the loop is closed
+    assert shape.kind == "polygon"
+
+
+@settings(max_examples=60, deadline=None)
+@given(pts=st.lists(st.tuples(coord, coord), min_size=2, max_size=6), length=st.floats(0.1, 300))
+def test_route_ahead_is_cut_at_its_length(pts, length):
+    line = np.array(pts, dtype=float)
+    out = route_ahead(line[0], None, line[1:], length)
+    total = float(np.sum(np.hypot(*np.diff(line, axis=0).T)))
+    got = float(np.sum(np.hypot(*np.diff(out, axis=0).T)))
+    assert got <= min(length, total) + 1e-6
+    assert abs(got - min(length, total)) < 1e-6
+    assert LineString(line).buffer(1e-6).covers(LineString(out)) or got == 0
+
+
+def _board(*members):
+    b = FleetBoard()
+    out = []
+    for sysid, prio, pos, vel in members:
+        m = b.join(sysid, f"v{sysid}", prio)
+        m.sample = (lambda p=np.array(pos, float), v=np.array(vel, float): Sample(p, v, 0.0, True))
+        out.append(m)
+    return b, out
+
+
+def test_capsule_grows_with_the_stopping_distance_and_ways_only_for_those_outranked():
+    cfg = FleetConfig(separation_m=5.0, accel_mps2=2.5, route_ahead_m=30.0)
+    b, (hi, lo) = _board((1, 0, (0, 0), (5, 0)), (2, 0, (50, 0), (0, 0)))
+    hi.target, hi.route = np.array([5.0, 0.0]), np.array([[60.0, 0.0]])
+    lo.target, lo.route = np.array([45.0, 0.0]), np.array([[0.0, 0.0]])
+    seen_by_lo = member_obstacles(lo, b.others(2), cfg)
+    seen_by_hi = member_obstacles(hi, b.others(1), cfg)
+    assert sorted(m.kind for m in seen_by_lo) == ["capsule", "way"]
+    assert [m.kind for m in seen_by_hi] == ["capsule"]
+    cap = next(m for m in seen_by_lo if m.kind == "capsule")
+    # radius = separation + v^2 / 2a = 5 + 25 / 5 = 10 m around the segment (0,0)-(5,0)
+    assert cap.geom.covers(Point(-9.9, 0)) and not cap.geom.covers(Point(-10.5, 0))
+    way = next(m for m in seen_by_lo if m.kind == "way")
+    # the way runs 30 m ahead from the position: to (30, 0), grown by 10 m
+    assert way.geom.covers(Point(39.5, 0)) and not way.geom.covers(Point(41.0, 0))
+    assert containing(seen_by_lo, np.array([20.0, 3.0])) == [way]
+
+
+def test_the_higher_priority_goes_first_whatever_the_sysid():
+    cfg = FleetConfig()
+    b, (a, c) = _board((1, 0, (0, 0), (0, 0)), (2, 5, (50, 0), (0, 0)))
+    for m in (a, c):
+        m.target, m.route = m.read().pos.copy(), np.array([[25.0, 0.0]])
+    assert [m.kind for m in member_obstacles(c, b.others(2), cfg)] == ["capsule"]
+    assert sorted(m.kind for m in member_obstacles(a, b.others(1), cfg)) == ["capsule", "way"]
+
+
+@settings(max_examples=40, deadline=None)
+@given(px=st.floats(-8, 8), py=st.floats(-8, 8))
+def test_give_way_target_leaves_every_shape_by_the_clearance(px, py):
+    _, geom = capsule(np.array([0.0, -10.0]), np.array([0.0, 10.0]), 6.0)
+    _, shape_geom = capsule(np.array([0.0, -10.0]), np.array([0.0, 10.0]), 6.0)
+    from companion.fleet.separation import Moving
+    from companion.world import Shape
+
+    inside = [Moving("fleet:9:way", Shape.circle(0, 0, 1), shape_geom, "way")]
+    p = np.array([px, py])
+    if not geom.covers(Point(p)):
+        return
+    t = give_way_target(p, inside, ObstacleSet(), clearance_m=3.0)
+    assert t is not None
+    assert geom.distance(Point(t)) >= 3.0 - 1e-6
+    # the nearest way out: never farther than straight across the capsule and the clearance
+    assert np.hypot(*(t - p)) <= 2 * 6.0 + 3.0 + 1.0
+
+
+def test_give_way_refuses_a_step_through_a_zone():
+    from companion.fleet.separation import Moving
+    from companion.world import Shape
+
+    _, geom = capsule(np.array([0.0, -50.0]), np.array([0.0, 50.0]), 5.0)
+    walls = ObstacleSet(rects=np.array([[-60.0, 2.0, 60.0, 60.0], [-60.0, -60.0, 60.0, -2.0]]))
+    inside = [Moving("fleet:1:way", Shape.circle(0, 0, 1), geom, "way")]
+    # boxed in by walls on both sides (a corridor): no clear way out sideways, none along it within reach
+    t = give_way_target(np.array([0.0, 0.0]), inside, walls, clearance_m=3.0)
+    assert t is None or not geom.buffer(3.0 - 1e-6).covers(Point(t))
