@@ -67,9 +67,11 @@ SENSED_SPEEDUP: Final = 5.0                      # bench sensed: "in the loop at
 # ---------------------------------------------------------------- a fleet (beeline fly --fleet, demo of a fleet map)
 SEPARATION_M: Final = 5.0                        # least horizontal distance between two vehicles of the fleet
 FLEET_ACCEL_MPS2: Final = 2.5                    # braking used for another vehicle's stopping distance (WPNAV_ACCEL)
-ROUTE_AHEAD_M: Final = 30.0                      # how much of a vehicle's route ahead the ones giving way keep clear
+ROUTE_AHEAD_M: Final = 30.0                      # the most of a vehicle's route ahead the ones giving way keep clear
+WAY_MIN_M: Final = 10.0                          # ... the least (a vehicle standing still)
+WAY_TIME_S: Final = 8.0                          # ... and in between, this long at its measured speed
 TRAFFIC_RADIUS_M: Final = 20.0                   # the exclusion around a crewed aircraft that ADS-B reports
 TRAFFIC_LOOKAHEAD_S: Final = 8.0                 # ... stretched along its velocity this far ahead
 TRAFFIC_VERTICAL_M: Final = 150.0                # traffic farther above/below than this is ignored
 TRAFFIC_TIMEOUT_S: Final = 3.0                   # an aircraft not heard for this long is dropped
-GIVE_WAY_TIMEOUT_S: Final = 240.0                # the longest a vehicle waits for others before the stuck rule applies
+GIVE_WAY_TIMEOUT_S: Final = 600.0                # the longest a vehicle waits for others before the stuck rule applies

@@ -58,7 +58,7 @@ def kind(cmd: str) -> str:
         return "skip"
     if cmd.startswith(OFFLINE) or cmd in ("beeline --help", "beeline --version"):
         return "offline"
-    if cmd == "beeline demo":
+    if cmd == "beeline demo" or cmd.startswith("beeline demo --map geofences/"):
         return "demo"
     if cmd.startswith("beeline sim"):
         return "sim"

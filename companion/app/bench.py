@@ -13,7 +13,9 @@ from companion.exits import EXIT_BAD_INPUT
 #: The options each stress benchmark takes (the others refuse them).
 OWN_OPTIONS = {"soak": ("--flights", "--seed", "--jobs", "--json", "--speedup", "--timeout", "--small-maps"),
                "fuzz": ("--packets", "--seed", "--target", "--json", "--speedup", "--rate", "--ports", "--max-time"),
-               "sensed": ("--maps", "--seed", "--jobs", "--json", "--speedup")}
+               "sensed": ("--maps", "--seed", "--jobs", "--json", "--speedup"),
+               "fleet": ("--maps", "--seed", "--json", "--speedup"),
+               "fleet-scale": ("--vehicles", "--seed", "--json", "--speedup")}
 FUZZ_TARGETS = ("sim", "fly", "both")
 
 
@@ -67,11 +69,13 @@ def bench(
     ports: o.Ports = None,
     max_time: o.MaxTime = None,
     maps: o.Maps = None,
+    vehicles: o.BenchVehicles = None,
 ) -> int:
     """Measure the planner: one step by N and obstacle count, whole paths, evaluations/s, experiment rows,
     the benchmark suite (success, safety, path ratio to the optimum, plan time per family). `soak` flies N
     randomized faulty loopback flights; `fuzz` sends hostile traffic at the mock vehicle and a flying companion;
-    `sensed` flies suite maps with every obstacle unmapped (found by the vehicle's sensors, nothing known in advance).
+    `sensed` flies suite maps with every obstacle unmapped (found by the vehicle's sensors, nothing known in advance);
+    `fleet` flies the shipped and random fleet scenarios, `fleet-scale` 2..20 vehicles (setpoint streams, planning, CPU).
 
     soak/fuzz/sensed exit 0 when nothing crashed, hung, hid a breach or changed target; 1 otherwise; 2 on bad input."""
     from companion.app.output import error
@@ -79,7 +83,7 @@ def bench(
 
     stress = {"--flights": flights, "--packets": packets, "--seed": seed, "--jobs": jobs, "--target": target,
               "--json": json_out, "--speedup": speedup, "--timeout": timeout, "--rate": rate, "--ports": ports,
-              "--max-time": max_time, "--small-maps": small_maps or None, "--maps": maps}
+              "--max-time": max_time, "--small-maps": small_maps or None, "--maps": maps, "--vehicles": vehicles}
     if what != "suite" and (profile is not None or sensing is not None):
         return error("--profile and --sensing apply to `beeline bench suite` only", EXIT_BAD_INPUT)
     for opt, value in stress.items():
@@ -88,6 +92,8 @@ def bench(
     try:
         if what == "sensed":
             return _sensed(maps, seed, jobs, json_out, speedup)
+        if what in ("fleet", "fleet-scale"):
+            return _fleet(what, maps, vehicles, seed, json_out, speedup)
         if what == "soak":
             from companion.bench import run_soak_bench
 
@@ -130,3 +136,30 @@ def _sensed(maps: str | None, seed: str | None, jobs: str | None, json_out: str 
 
         check_output_path(json_out, "--json")
     return sensed.run_sensed_bench(n, j, sp, sd, json_out)
+
+
+def _fleet(what: str, maps: str | None, vehicles: str | None, seed: str | None, json_out: str | None,
+           speedup: str | None) -> int:
+    """``beeline bench fleet`` / ``fleet-scale``: options checked, then the flights."""
+    from companion.errors import ConfigError
+    from companion.suite import fleet_bench
+
+    sd = bench_int(seed, defaults.SEED, "--seed", 0, 2**31 - 1)
+    if json_out is not None:
+        from companion.fileio import check_output_path
+
+        check_output_path(json_out, "--json")
+    if what == "fleet":
+        n = bench_int(maps, fleet_bench.RANDOM_MAPS, "--maps", 0, 210)
+        sp = bench_num(speedup, fleet_bench.FLEET_SPEEDUP, "--speedup", 1, 50)
+        return fleet_bench.run_fleet_bench(n, sp, sd, json_out)
+    counts: tuple[int, ...] = fleet_bench.SCALE_VEHICLES
+    if vehicles is not None:
+        try:
+            counts = tuple(int(x) for x in vehicles.split(","))
+        except ValueError:
+            raise ConfigError(f"--vehicles must be counts like 2,5,10,20, got {vehicles!r}") from None
+        if not counts or any(not 1 <= c <= 64 for c in counts):
+            raise ConfigError(f"--vehicles: each count must be 1..64, got {vehicles!r}")
+    sp = bench_num(speedup, 1.0, "--speedup", 0.5, 50)
+    return fleet_bench.run_scale_bench(counts, sp, sd, json_out)

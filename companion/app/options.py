@@ -177,7 +177,7 @@ ExperimentOut = Annotated[str, typer.Option(help="Output folder for Markdown, CS
 Quick = Annotated[bool, typer.Option(help="A small version (few runs) for a smoke test.")]
 
 # ---------------------------------------------------------------- bench (numbers as text, checked by the command)
-BenchWhat = Annotated[str, typer.Argument(help="all, step, path, experiments, suite, sensed, soak or fuzz.")]
+BenchWhat = Annotated[str, typer.Argument(help="all, step, path, experiments, suite, sensed, soak, fuzz, fleet or fleet-scale.")]
 BenchQuick = Annotated[bool, typer.Option(help="Fewer repetitions (suite: 22 maps instead of 210).")]
 BenchProfile = Annotated[Optional[str], typer.Option(
     help="suite: only this profile (paper, safe, memory, guided; default all).")]
@@ -191,6 +191,8 @@ BenchSeed = Annotated[Optional[str], typer.Option(
     metavar="S", help=f"soak/fuzz/sensed: root seed of the numpy SeedSequence (default {defaults.SEED}).")]
 Jobs = Annotated[Optional[str], typer.Option(
     metavar="J", help=f"soak/sensed: flights flown at once, one process each (default {defaults.SOAK_JOBS}).")]
+BenchVehicles = Annotated[Optional[str], typer.Option(
+    metavar="N,N,...", help="bench fleet-scale: fleet sizes to fly (default 2,5,10,20).")]
 Maps = Annotated[Optional[str], typer.Option(
     metavar="N", help="sensed: fly a sample of N of the 210 suite maps, spread over the families (default 21; 210 = all).")]
 Target = Annotated[Optional[str], typer.Option(

@@ -7,8 +7,8 @@ event loop: the check and the publication are one step), so any two members' cap
 apart, and each vehicle flies inside its own.
 
 Right of way (liveness): a member of lower rank (companion/fleet/board.py) also keeps clear the
-*way* of every higher one: the first ``route_ahead_m`` of its route ahead (target, then the
-shortest route over the fences to its goal), grown the same way. Two vehicles meeting head-on in
+*way* of every higher one: the start of its route ahead (target, then the shortest route over
+the fences to its goal) — as far as it flies in ``way_time_s``, 10..30 m — grown the same way. Two vehicles meeting head-on in
 a corridor therefore never both wait: the lower one stands aside (or backs out) until the higher
 one's way no longer covers it. A member caught inside a way or a capsule gets a *give-way* target
 just outside it instead of a planned step (:func:`give_way_target`).
@@ -101,14 +101,15 @@ def member_obstacles(me: Member, others: list[Member], cfg: FleetConfig) -> list
             continue
         shift = -me.offset
         pos = s.pos + shift
-        radius = cfg.separation_m + cfg.stopping_m(float(np.hypot(*s.vel)))
+        speed = float(np.hypot(*s.vel))
+        radius = cfg.separation_m + cfg.stopping_m(speed)
         if o.status == ENDED:
             continue  # landed at the end of its flight: the others pass over it at their altitude
         target = None if o.target is None else o.target + shift
         shape, geom = capsule(pos, pos if target is None else target, radius)
         out.append(Moving(f"fleet:{o.sysid}:capsule", shape, geom, "capsule"))
         if o.rank < me.rank and o.route is not None and s.airborne:
-            route = route_ahead(pos, target, o.route + shift, cfg.route_ahead_m)
+            route = route_ahead(pos, target, o.route + shift, cfg.way_m(speed))
             shape, geom = polyline(route, radius)
             out.append(Moving(f"fleet:{o.sysid}:way", shape, geom, "way"))
     return out

@@ -39,6 +39,7 @@ import concurrent.futures
 import logging
 import multiprocessing
 import os
+import pickle
 import signal
 from concurrent.futures.process import BrokenProcessPool
 
@@ -105,9 +106,8 @@ def _init_pool_worker(parent_pid: int | None = None, pdeathsig: bool = False) ->
         bind_to_parent(parent_pid, pdeathsig=pdeathsig)
 
 
-def _pool_register(key: str, obstacles: ObstacleSet | World, config: PlannerConfig, bounds: Bounds | None,
-                   seed: int) -> int:
-    _STATES[key] = _PlanState(obstacles, config, bounds, seed)
+def _pool_register(key: str, world: bytes, config: PlannerConfig, bounds: Bounds | None, seed: int) -> int:
+    _STATES[key] = _PlanState(pickle.loads(world), config, bounds, seed)
     return os.getpid()
 
 
@@ -202,7 +202,10 @@ class PlannerWorker:
         if self._shared is not None:
             try:
                 self._pool, self._key = self._shared.place()
-                self._ready = self._pool.submit(_pool_register, self._key, self._mirror, *self._args[1:])
+                # the replica as it is now: a submitted task's arguments are pickled later, by the
+                # executor's feeder thread, when deltas may already have moved the mirror on
+                world = pickle.dumps(self._mirror)
+                self._ready = self._pool.submit(_pool_register, self._key, world, *self._args[1:])
             except (OSError, ValueError, NotImplementedError, ImportError, RuntimeError) as exc:
                 self._to_thread(f"cannot start a planner process ({type(exc).__name__}: {exc})")
             return

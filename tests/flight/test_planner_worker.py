@@ -178,3 +178,39 @@ def test_leg_altitudes_use_the_waypoint_or_the_default():
     assert leg_altitudes(3, (0.0, float("nan"), -3.0), 12.0) == (12.0, 12.0, 12.0)  # "not given"
     with pytest.raises(ValueError):
         leg_altitudes(3, (10.0, 20.0), 10.0)
+
+
+async def test_flights_sharing_a_planner_pool_step_as_with_a_process_of_their_own(obs):
+    """A fleet's PlannerPool (1 process, 3 flights placed on it, interleaved steps and a world
+    delta for one of them) gives every flight the same steps as a worker of its own."""
+    from companion.flight.planner_worker import PlannerPool
+
+    wall = Obstacle("fleet:9:capsule", Shape.circle(50.0, 20.0, 6.0), "fleet")
+    solo = []
+    for seed in (1, 2, 3):
+        async with PlannerWorker(obs, CFG, BOUNDS, seed, use_process=False) as w:
+            if seed == 2:
+                world = World.of(obs)
+                world.upsert(wall)
+                await w.update(world)
+            solo.append(await _walk(w, 5))
+    pool = PlannerPool(1)
+    try:
+        workers = [PlannerWorker(obs, CFG, BOUNDS, seed, pool=pool) for seed in (1, 2, 3)]
+        for w in workers:
+            w.start()
+        world = World.of(obs)
+        world.upsert(wall)
+        await workers[1].update(world)
+        shared = await asyncio.gather(*(_walk(w, 5) for w in workers))
+        pids = {w.pid for w in workers}
+        assert len(pids) == 1 and None not in pids and os.getpid() not in pids
+        for w in workers:
+            w.close()
+    finally:
+        pool.close()
+    for a, b in zip(solo, shared):
+        assert len(a) == len(b)
+        for (pa, fa, ka), (pb, fb, kb) in zip(a, b):
+            assert np.array_equal(pa, pb) and fa == fb and ka == kb
+    assert not _alive(next(iter(pids)))
