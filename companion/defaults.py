@@ -74,4 +74,5 @@ TRAFFIC_RADIUS_M: Final = 20.0                   # the exclusion around a crewed
 TRAFFIC_LOOKAHEAD_S: Final = 8.0                 # ... stretched along its velocity this far ahead
 TRAFFIC_VERTICAL_M: Final = 150.0                # traffic farther above/below than this is ignored
 TRAFFIC_TIMEOUT_S: Final = 3.0                   # an aircraft not heard for this long is dropped
+FLEET_STUCK_RETRIES: Final = 2                   # a fleet member stuck among the others tries again (after a hold)
 GIVE_WAY_TIMEOUT_S: Final = 600.0                # the longest a vehicle waits for others before the stuck rule applies

@@ -31,16 +31,23 @@ class FleetConfig:
     traffic_vertical_m: float = defaults.TRAFFIC_VERTICAL_M
     traffic_timeout_s: float = defaults.TRAFFIC_TIMEOUT_S
     give_way_timeout_s: float = defaults.GIVE_WAY_TIMEOUT_S
+    #: a member stuck among the others holds, waits and tries again at least this many times
+    stuck_retries: int = defaults.FLEET_STUCK_RETRIES
 
     def __post_init__(self) -> None:
         for name in ("separation_m", "accel_mps2", "traffic_radius_m", "traffic_timeout_s", "give_way_timeout_s"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ConfigError(f"{name} must be a number > 0, got {v!r}")
+        self.check_retries()
         for name in ("route_ahead_m", "way_min_m", "way_time_s", "traffic_lookahead_s", "traffic_vertical_m"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ConfigError(f"{name} must be a number >= 0, got {v!r}")
+
+    def check_retries(self) -> None:
+        if isinstance(self.stuck_retries, bool) or not isinstance(self.stuck_retries, int) or not 0 <= self.stuck_retries <= 10:
+            raise ConfigError(f"stuck_retries must be an integer 0..10, got {self.stuck_retries!r}")
 
     def way_m(self, speed_mps: float) -> float:
         """How much of a route ahead a vehicle at ``speed_mps`` claims (see the class docstring)."""

@@ -39,6 +39,7 @@ class MemberFeed:
         self.vehicle: Vehicle | None = None
         self._graph: GoalGraph | None = None
         self._goal: np.ndarray | None = None
+        self._bounds: np.ndarray | None = None
         self._in_world: dict[str, str] = {}  # id -> shape digest of what this feed put in the world
         self._moving: list[Moving] = []
         self._inside: list[Moving] = []
@@ -87,6 +88,7 @@ class MemberFeed:
         """A new leg to ``goal_ne``: the route ahead that the lower-ranked members keep clear
         follows the shortest route over the (inflated) fences."""
         self._goal = np.asarray(goal_ne, dtype=float).reshape(2)
+        self._bounds = None if bounds is None else np.asarray(bounds, dtype=float).reshape(4)
         try:
             self._graph = GoalGraph.build(fences, self._goal, bounds)
         except Exception as exc:  # noqa: BLE001 — the way then runs straight at the goal
@@ -129,7 +131,8 @@ class MemberFeed:
         clear step leaves them — then the vehicle holds)."""
         if not self._inside:
             return None
-        return give_way_target(np.asarray(current_ne, dtype=float), self._inside, world.obstacles, self.margin_m + 1.0)
+        return give_way_target(np.asarray(current_ne, dtype=float), self._inside, world.obstacles, self.margin_m + 1.0,
+                               bounds=self._bounds, bounds_margin_m=self.margin_m)
 
     @property
     def inside(self) -> tuple[str, ...]:

@@ -97,6 +97,8 @@ async def fly_fleet_async(specs: list[MemberSpec], cfg: FleetConfig, fences: Fen
     workers = pool_workers if pool_workers is not None else max(1, min(len(specs), os.cpu_count() or 1))
     pool = PlannerPool(workers) if any(s.opts.mission_cfg.planner_process for s in specs) else None
 
+    specs = [_with_retries(s, cfg.stuck_retries) for s in specs]
+
     async def one(spec: MemberSpec, feed: MemberFeed) -> MemberOutcome:
         def ready(v: Vehicle) -> None:
             feed.attach(v)
@@ -123,3 +125,15 @@ async def fly_fleet_async(specs: list[MemberSpec], cfg: FleetConfig, fences: Fen
     out = FleetResult([t.result() for t in tasks], separation_m=cfg.separation_m,
                       min_separation_m=board.min_separation_m, min_pair=board.min_pair)
     return out
+
+
+def _with_retries(spec: MemberSpec, retries: int) -> MemberSpec:
+    """``spec`` with at least ``retries`` stuck retries: among others a vehicle is often stuck
+    only until they have moved on."""
+    from dataclasses import replace
+
+    mc = spec.opts.mission_cfg
+    if mc.failsafe.stuck_retries >= retries:
+        return spec
+    mc = replace(mc, failsafe=replace(mc.failsafe, stuck_retries=retries))
+    return replace(spec, opts=replace(spec.opts, mission_cfg=mc))

@@ -122,10 +122,11 @@ def containing(moving: list[Moving], point: np.ndarray) -> list[Moving]:
 
 
 def give_way_target(point: np.ndarray, inside: list[Moving], obstacles: ObstacleSet, clearance_m: float,
-                    samples: int = 96) -> np.ndarray | None:
+                    samples: int = 96, bounds: np.ndarray | None = None, bounds_margin_m: float = 0.0) -> np.ndarray | None:
     """The nearest point just outside every shape of ``inside`` (by ``clearance_m``: the margin
     and a metre) that a straight, clear step of ``obstacles``' rule reaches from ``point``
-    (2,); None when there is none (hold)."""
+    (2,), inside ``bounds`` [xmin, ymin, xmax, ymax] by ``bounds_margin_m`` (the operating area is
+    the vehicle's inclusion fence); None when there is none (hold)."""
     if not inside:
         return None
     union = shapely.union_all([m.geom for m in inside]).buffer(clearance_m, quad_segs=8)
@@ -137,6 +138,11 @@ def give_way_target(point: np.ndarray, inside: list[Moving], obstacles: Obstacle
         near = shapely.ops.nearest_points(ring, Point(point))[0]
         cand.append(np.asarray(near.coords))
     pts = np.vstack(cand)
+    if bounds is not None:
+        b, m = np.asarray(bounds, dtype=float), bounds_margin_m
+        pts = pts[(pts[:, 0] >= b[0] + m) & (pts[:, 0] <= b[2] - m) & (pts[:, 1] >= b[1] + m) & (pts[:, 1] <= b[3] - m)]
+        if not len(pts):
+            return None
     pts = pts[np.argsort(np.hypot(*(pts - point).T), kind="stable")]
     ok = obstacles.steps_valid(np.asarray(point, dtype=float), pts)
     hit = np.flatnonzero(ok)

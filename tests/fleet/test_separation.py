@@ -112,3 +112,19 @@ def test_give_way_refuses_a_step_through_a_zone():
     # boxed in by walls on both sides (a corridor): no clear way out sideways, none along it within reach
     t = give_way_target(np.array([0.0, 0.0]), inside, walls, clearance_m=3.0)
     assert t is None or not geom.buffer(3.0 - 1e-6).covers(Point(t))
+
+
+def test_a_give_way_target_stays_inside_the_operating_area():
+    """The area is the vehicle's inclusion fence: stepping out of another's way never leaves it."""
+    from companion.fleet.separation import Moving
+    from companion.world import Shape
+
+    # a way along the west edge of a 100 m square; the vehicle inside it, 1 m from the edge
+    _, geom = capsule(np.array([0.0, 1.0]), np.array([100.0, 1.0]), 6.0)
+    inside = [Moving("fleet:1:way", Shape.circle(0, 0, 1), geom, "way")]
+    p = np.array([50.0, 1.0])
+    free = give_way_target(p, inside, ObstacleSet(), clearance_m=3.0)
+    assert free is not None and free[1] < 0  # without the area the nearest way out is west of it
+    t = give_way_target(p, inside, ObstacleSet(), clearance_m=3.0, bounds=np.array([0, 0, 100, 100]), bounds_margin_m=2.0)
+    assert t is not None and 2.0 <= t[1] <= 98.0 and 2.0 <= t[0] <= 98.0
+    assert geom.distance(Point(t)) >= 3.0 - 1e-6

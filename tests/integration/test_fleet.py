@@ -31,20 +31,28 @@ def assert_ok(res):
     assert res.min_separation_m >= res.separation_m
 
 
-async def test_two_vehicles_head_on_through_one_gap_both_arrive_and_keep_apart(tmp_path):
-    res = await run_fleet_demo(GEO / "fleet_gap2.json", speedup=SPEEDUP, out=tmp_path / "f.png", log_path=tmp_path / "t.jsonl")
-    assert_ok(res)
-    # the right of way: the northbound (priority 1) never waits for the southbound, which stands aside
-    waits = {m.spec.name: m.longest_wait_s for m in res.fleet.members}
-    assert waits["southbound"] > waits["northbound"]
-    # the southbound does not enter the gap (north 48..52) while the northbound is in it
-    tr = {res.names[k]: v for k, v in res.tracks.items()}
-    origin_north = 10.0  # the truth frame is the first vehicle's home, (10, 30) of the scenario
-    nb, sb = tr["northbound"], tr["southbound"]
-    in_gap = lambda t: (t[:, 1] + origin_north >= 46) & (t[:, 1] + origin_north <= 54)
-    both = np.intersect1d(np.round(nb[in_gap(nb), 0], 1), np.round(sb[in_gap(sb), 0], 1))
-    assert len(both) == 0
-    assert (tmp_path / "f.png").stat().st_size > 0 and (tmp_path / "t.northbound.jsonl").is_file()
+async def test_two_vehicles_head_on_through_one_gap_both_arrive_keep_apart_and_same_seed_same_flight(tmp_path):
+    """Head-on through the one gap, twice with the same seed. Each time: both arrive, separation
+    held, the northbound (priority 1) never waits for the southbound, which stands aside, and the
+    two are never in the gap together. Same seed, same flight: the loopback runs on the wall clock,
+    so a flight is not bit-reproducible — where (and on which side) the one giving way waits
+    depends on when it saw the other — but the same vehicle gives way and the one with the right
+    of way flies the same path (within 5 m)."""
+    runs = [await run_fleet_demo(GEO / "fleet_gap2.json", speedup=SPEEDUP, seed=3,
+                                 out=tmp_path / f"f{k}.png", log_path=tmp_path / f"t{k}.jsonl") for k in range(2)]
+    for res in runs:
+        assert_ok(res)
+        waits = {m.spec.name: m.longest_wait_s for m in res.fleet.members}
+        assert waits["southbound"] > waits["northbound"]
+        tr = {res.names[k]: v for k, v in res.tracks.items()}
+        origin_north = 10.0  # the truth frame is the first vehicle's home, (10, 30) of the scenario
+        in_gap = lambda t: (t[:, 1] + origin_north >= 46) & (t[:, 1] + origin_north <= 54)  # noqa: E731
+        nb, sb = tr["northbound"], tr["southbound"]
+        both = np.intersect1d(np.round(nb[in_gap(nb), 0], 1), np.round(sb[in_gap(sb), 0], 1))
+        assert len(both) == 0
+    a, b = ({r.names[k]: LineString(v[:, 1:3]) for k, v in r.tracks.items()} for r in runs)
+    assert a["northbound"].hausdorff_distance(b["northbound"]) < 5.0
+    assert (tmp_path / "f0.png").stat().st_size > 0 and (tmp_path / "t0.northbound.jsonl").is_file()
 
 
 async def test_four_vehicles_swapping_corners_cross_in_the_middle_without_loss_of_separation():
@@ -83,17 +91,3 @@ async def test_without_its_traffic_exclusion_the_same_vehicle_flies_into_the_air
     res = await run_fleet_demo(GEO / "traffic_crossing.json", speedup=SPEEDUP,
                                fleet_cfg=FleetConfig(traffic_radius_m=0.1, traffic_lookahead_s=0.0))
     assert res.min_traffic_m[1] < FleetConfig().traffic_radius_m - 5.0
-
-
-async def test_same_seed_same_flight():
-    """The loopback runs on the wall clock, so a flight is not bit-reproducible: where (and on
-    which side) the one giving way waits depends on when it saw the other. With the same seed:
-    both arrive, the same vehicle gives way, and the one with the right of way flies the same
-    path (within 5 m)."""
-    runs = [await run_fleet_demo(GEO / "fleet_gap2.json", speedup=SPEEDUP, seed=3) for _ in range(2)]
-    for r in runs:
-        assert_ok(r)
-    waits = [{m.spec.name: m.longest_wait_s for m in r.fleet.members} for r in runs]
-    assert all(w["southbound"] > w["northbound"] for w in waits)
-    a, b = ({r.names[k]: LineString(v[:, 1:3]) for k, v in r.tracks.items()} for r in runs)
-    assert a["northbound"].hausdorff_distance(b["northbound"]) < 5.0
