@@ -50,13 +50,15 @@ def _child(conn: Any, configs: list[VehicleConfig], separation_m: float, log_pat
         stop = asyncio.Event()
 
         def wait_stop() -> None:
-            while True:
-                if conn.poll(0.2):
-                    conn.recv()
-                    break
-                if os.getppid() != parent:  # the parent died: stop with it
-                    break
-            loop.call_soon_threadsafe(stop.set)
+            try:
+                while os.getppid() == parent:  # the parent died (re-parented): stop with it
+                    if conn.poll(0.2):
+                        conn.recv()  # "stop" — or EOFError: the parent's end closed (it died)
+                        break
+            except (EOFError, OSError):
+                pass
+            finally:
+                loop.call_soon_threadsafe(stop.set)
 
         async with MockFleet(configs, separation_m=separation_m, log_path=log_path, traffic=traffic,
                              sample_hz=sample_hz) as fleet:

@@ -77,6 +77,11 @@ class FleetDemoResult:
         for m in self.fleet.members:
             if not m.result.reached:
                 parts.append(f"{m.spec.name}: {m.result.reason or 'not reached'}")
+            elif m.result.exit_code != EXIT_OK:
+                parts.append(f"{m.spec.name}: reached, then exit {m.result.exit_code}: {m.result.reason}")
+        if not parts and not self.fleet.separation_held:
+            parts.append(f"the companion measured {self.fleet.min_separation_m:.2f} m between two vehicles "
+                         f"(required {self.separation_m:g} m)")
         return "; ".join(parts)
 
 
