@@ -71,6 +71,10 @@ class PlanLoop:
         self.world = World.from_fences(fences, margin_m=cfg.margin_m)
         self.breach = BreachWatch(ObstacleSet.from_fences(fences, margin_m=0.0), vehicle.target)
         self.bounds = fences.bounds
+        if feed is not None and self.bounds is not None:
+            # among other vehicles a vehicle is pushed to the edges of the area, which the vehicle
+            # may hold as its inclusion fence: plan the area inset by the margin, like a fence
+            self.bounds = _inset(self.bounds, cfg.margin_m)
         self.planner = PlannerWorker(self.world.obstacles, cfg.planner, self.bounds, cfg.seed, use_process=cfg.planner_process,
                                      pool=pool)
         self.result = MissionResult(legs=len(self.legs), dialect=vehicle.dialect.name, origin_source=vehicle.origin_source,
@@ -439,3 +443,10 @@ def _only_moving(delta: WorldDelta) -> bool:
     """The delta only moved the moving obstacles (others, traffic): the route to the goal over
     what stays put is the same, so progress is not measured afresh."""
     return delta.fences is None and all(is_moving_id(o.id) for o in delta.added) and all(is_moving_id(k) for k in delta.removed)
+
+
+def _inset(bounds, margin_m: float):
+    """``bounds`` [xmin, ymin, xmax, ymax] shrunk by ``margin_m`` on every side (never inverted)."""
+    x0, y0, x1, y1 = (float(b) for b in bounds)
+    m = min(float(margin_m), 0.25 * (x1 - x0), 0.25 * (y1 - y0))
+    return (x0 + m, y0 + m, x1 - m, y1 - m)

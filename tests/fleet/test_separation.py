@@ -128,3 +128,13 @@ def test_a_give_way_target_stays_inside_the_operating_area():
     t = give_way_target(p, inside, ObstacleSet(), clearance_m=3.0, bounds=np.array([0, 0, 100, 100]), bounds_margin_m=2.0)
     assert t is not None and 2.0 <= t[1] <= 98.0 and 2.0 <= t[0] <= 98.0
     assert geom.distance(Point(t)) >= 3.0 - 1e-6
+
+
+def test_a_fleet_member_plans_in_the_area_inset_by_the_margin():
+    """Pushed to the edges by the others, a vehicle keeps the margin from the area's edge too
+    (the mock vehicle holds the scenario's bounds as an inclusion fence)."""
+    from companion.flight.plan_loop import _inset
+
+    assert _inset((0.0, 0.0, 100.0, 60.0), 2.0) == (2.0, 2.0, 98.0, 58.0)
+    x0, y0, x1, y1 = _inset((0.0, 0.0, 4.0, 4.0), 2.0)  # a tiny area is never inverted
+    assert x0 < x1 and y0 < y1
