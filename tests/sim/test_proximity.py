@@ -127,10 +127,13 @@ def test_ray_caster_matches_shapely(rects, n, e, bearings, range_m, rot):
         # a ray grazing an edge within floating-point noise (hypothesis finds edges 1e-176 m away)
         # may be a hit for one and a miss for the other: then the caster's hit must lie on an obstacle
         on_obstacle = math.isfinite(d) and shapely.Point(n + d * math.cos(b), e + d * math.sin(b)).distance(union) < 1e-6
+        # ... and a shapely hit that only touches (the ray never enters the obstacle shrunk by 1e-7 m;
+        # hypothesis found a sensor 7.7e-226 m below a box's edge, the ray along it) may be a miss
+        grazing = not hit.is_empty and ray.intersection(union.buffer(-1e-7)).is_empty
         if math.isinf(want):
             assert math.isinf(d) or d >= range_m - 1e-6 or on_obstacle
         else:
-            assert d == pytest.approx(want, abs=1e-6) or (d <= want and on_obstacle)
+            assert d == pytest.approx(want, abs=1e-6) or (d <= want and on_obstacle) or grazing
 
 
 def test_ray_caster_with_polygons_and_holes_matches_shapely():
