@@ -45,6 +45,8 @@ class Member:
     priority: int = 0
     offset: np.ndarray = field(default_factory=lambda: np.zeros(2))
     sample: Callable[[], Sample | None] = lambda: None
+    #: the targets its vehicle was sent and may still be flying to (K, 2; fleet frame)
+    pending: Callable[[], np.ndarray] = lambda: np.zeros((0, 2))
     #: the last target streamed and the route ahead from it (fleet frame), None when none yet
     target: np.ndarray | None = None
     route: np.ndarray | None = None

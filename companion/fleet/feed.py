@@ -15,7 +15,7 @@ import numpy as np
 
 from companion.fleet.board import FleetBoard, Member, Sample
 from companion.fleet.config import FleetConfig
-from companion.fleet.separation import Moving, containing, give_way_target, member_obstacles
+from companion.fleet.separation import Moving, admits, containing, give_way_target, member_obstacles, own_hull
 from companion.fleet.traffic import TrafficWatch
 from companion.geo.obstacles import ObstacleSet
 from companion.planning.visibility import GoalGraph
@@ -47,6 +47,8 @@ class MemberFeed:
         self._remove: Callable[[], None] | None = None
         #: the longest wait for others (vehicle s)
         self.longest_wait_s = 0.0
+        #: targets (and holds) not streamed because the vehicle's hull with them touched another's shape
+        self.refused = 0
 
     # ---- wiring ------------------------------------------------------------------------------
     def attach(self, vehicle: Vehicle) -> None:
@@ -56,6 +58,9 @@ class MemberFeed:
         self.vehicle = vehicle
         self.board.place(self.member, vehicle.frame)
         self.member.sample = self._sample
+        off = self.member.offset
+        self.member.pending = lambda: vehicle.targets.pending(vehicle.vehicle_time_s()) + off
+        vehicle.hold_guard = self._hold_allowed
         self.member.lost_after_s = max(3.0, 5.0 / max(vehicle.time_scale, 1e-9))
         target = vehicle.target
 
@@ -67,6 +72,8 @@ class MemberFeed:
 
     def close(self) -> None:
         self.member.ended = True
+        if self.vehicle is not None:
+            self.vehicle.hold_guard = None
         if self._remove is not None:
             self._remove()
             self._remove = None
@@ -133,6 +140,29 @@ class MemberFeed:
             return None
         return give_way_target(np.asarray(current_ne, dtype=float), self._inside, world.obstacles, self.margin_m + 1.0,
                                bounds=self._bounds, bounds_margin_m=self.margin_m)
+
+    def admits(self, current_ne: np.ndarray, target_ne: np.ndarray) -> bool:
+        """Whether ``target_ne`` may be streamed: the region the vehicle may cover — from its
+        position through every target it may still be flying to, then to this one — touches none
+        of the others' shapes (those that hold the vehicle now excepted: it is leaving them)."""
+        v = self.vehicle
+        if v is None or not self._moving:
+            return True
+        pts = [np.asarray(current_ne, dtype=float).reshape(1, 2), v.targets.pending(v.vehicle_time_s()),
+               np.asarray(target_ne, dtype=float).reshape(1, 2)]
+        inside = {m.id for m in self._inside}
+        hit = admits(own_hull(np.vstack(pts)), [m for m in self._moving if m.id not in inside])
+        if hit:
+            self.refused += 1
+        return not hit
+
+    def _hold_allowed(self, here_ne: np.ndarray) -> bool:
+        """A hold at the measured position is a move when targets are pending (the vehicle is
+        elsewhere by now): it is admitted like any target; else the vehicle keeps its target."""
+        v = self.vehicle
+        if v is None or v.targets.unconfirmed(v.vehicle_time_s()) == 0:
+            return True
+        return self.admits(here_ne, here_ne)
 
     @property
     def inside(self) -> tuple[str, ...]:

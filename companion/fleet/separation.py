@@ -1,10 +1,13 @@
 """The other vehicles of a fleet as obstacles of one member's world (pure functions).
 
-Safety (every pair, both ways): another member is a *capsule* — the segment from its measured
-position to its current target, grown by ``separation_m`` plus its stopping distance. Every
-target a member streams is checked against the others' capsules the moment it is streamed (one
-event loop: the check and the publication are one step), so any two members' capsules are kept
-apart, and each vehicle flies inside its own.
+Safety (every pair, both ways): another member is a *capsule* — the convex hull of its measured
+position, its current target and every target it was sent that its vehicle has not yet reported
+applying (companion/flight/target_ledger.py: a slow link or a loaded host delays setpoints by
+seconds, and the vehicle then still flies to an old one), grown by ``separation_m`` plus its
+stopping distance. Every target a member streams — a hold too, while its own targets are pending —
+is admitted only if its own hull with it stays clear of the others' capsules
+(:func:`admits`), the moment it is streamed (one event loop: the check and the publication are
+one step), so any two members' hulls are kept apart, and each vehicle flies inside its own.
 
 Right of way (liveness): a member of lower rank (companion/fleet/board.py) also keeps clear the
 *way* of every higher one: the start of its route ahead (target, then the shortest route over
@@ -21,17 +24,20 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 import shapely.ops
-from shapely.geometry import LineString, Point, Polygon
+from shapely.geometry import LineString, MultiPoint, Point, Polygon
+from shapely.geometry.base import BaseGeometry
 
 from companion.fleet.board import ENDED, Member
 from companion.fleet.config import FleetConfig
 from companion.geo.obstacles import ObstacleSet
 from companion.world import Shape
 
-#: Quarter-circle segments of a buffered capsule (8 per half circle: the polygon lies inside the
-#: true round cap by at most r·(1 − cos 11.25°) = 2 % of r, so the radius is grown by that).
-_QUAD_SEGS = 4
-_INSCRIBED = float(np.cos(np.pi / (4 * _QUAD_SEGS)))
+#: Quarter-circle segments of a buffered shape. Where shapely joins the arcs of a polygon's
+#: vertices its chords may lag a full step, so the polygon can fall inside the true round buffer by
+#: r·(1 − cos(π / (2·8))) = 1.9 % of r (1.1 % seen against a 256-segment buffer): the radius is
+#: grown by that, and the shape always contains the true one.
+_QUAD_SEGS = 8
+_INSCRIBED = float(np.cos(np.pi / (2 * _QUAD_SEGS)))
 
 
 @dataclass(frozen=True, eq=False)
@@ -43,6 +49,9 @@ class Moving:
     shape: Shape
     geom: Polygon
     kind: str  # "capsule", "way" or "traffic"
+    #: what the shape grows: the other vehicle's hull of position and targets (a capsule), its
+    #: route ahead (a way); a vehicle giving way never steps closer to a capsule's core
+    core: BaseGeometry | None = None
 
 
 def capsule(a: np.ndarray, b: np.ndarray, radius_m: float) -> tuple[Shape, Polygon]:
@@ -55,6 +64,34 @@ def capsule(a: np.ndarray, b: np.ndarray, radius_m: float) -> tuple[Shape, Polyg
         r = radius_m + d
         return Shape.circle(float(a[0]), float(a[1]), r), Point(a).buffer(r / float(np.cos(np.pi / 64)), quad_segs=16)
     return polyline(np.vstack([a, b]), radius_m)
+
+
+def hull_capsule(points: np.ndarray, radius_m: float) -> tuple[Shape, Polygon, BaseGeometry]:
+    """The convex hull of ``points`` (K, 2; the first is the vehicle's position) grown by
+    ``radius_m`` (:func:`capsule` for one or two distinct points), and the hull itself."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    far = np.hypot(*(pts - pts[0]).T)
+    if len(pts) <= 2 or np.count_nonzero(far >= 0.05) <= 1:
+        b = pts[int(np.argmax(far))]
+        shape, geom = capsule(pts[0], b, radius_m)
+        core = Point(pts[0]) if np.array_equal(b, pts[0]) else LineString([pts[0], b])
+        return shape, geom, core
+    core = MultiPoint(pts).convex_hull
+    geom = core.buffer(radius_m / _INSCRIBED, quad_segs=_QUAD_SEGS)
+    ring = np.asarray(geom.exterior.coords)[:-1]
+    return Shape.polygon(ring), geom, core
+
+
+def own_hull(points: np.ndarray) -> BaseGeometry:
+    """The region a vehicle flying from the first of ``points`` (K, 2) through the others may cover."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    return MultiPoint(pts).convex_hull if len(pts) > 1 else Point(pts[0])
+
+
+def admits(hull: BaseGeometry, moving: list[Moving]) -> list[Moving]:
+    """The obstacles of ``moving`` that the vehicle's own ``hull`` (:func:`own_hull`) would touch
+    (empty: the target is admitted)."""
+    return [m for m in moving if m.geom.intersects(hull)]
 
 
 def polyline(points: np.ndarray, radius_m: float) -> tuple[Shape, Polygon]:
@@ -106,12 +143,18 @@ def member_obstacles(me: Member, others: list[Member], cfg: FleetConfig) -> list
         if o.status == ENDED:
             continue  # landed at the end of its flight: the others pass over it at their altitude
         target = None if o.target is None else o.target + shift
-        shape, geom = capsule(pos, pos if target is None else target, radius)
-        out.append(Moving(f"fleet:{o.sysid}:capsule", shape, geom, "capsule"))
+        pts = [pos[None]]
+        if target is not None:
+            pts.append(target[None])
+        pending = o.pending()
+        if len(pending):
+            pts.append(pending + shift)
+        shape, geom, core = hull_capsule(np.vstack(pts), radius)
+        out.append(Moving(f"fleet:{o.sysid}:capsule", shape, geom, "capsule", core))
         if o.rank < me.rank and o.route is not None and s.airborne:
             route = route_ahead(pos, target, o.route + shift, cfg.way_m(speed))
             shape, geom = polyline(route, radius)
-            out.append(Moving(f"fleet:{o.sysid}:way", shape, geom, "way"))
+            out.append(Moving(f"fleet:{o.sysid}:way", shape, geom, "way", LineString(route)))
     return out
 
 
@@ -126,7 +169,8 @@ def give_way_target(point: np.ndarray, inside: list[Moving], obstacles: Obstacle
     """The nearest point just outside every shape of ``inside`` (by ``clearance_m``: the margin
     and a metre) that a straight, clear step of ``obstacles``' rule reaches from ``point``
     (2,), inside ``bounds`` [xmin, ymin, xmax, ymax] by ``bounds_margin_m`` (the operating area is
-    the vehicle's inclusion fence); None when there is none (hold)."""
+    the vehicle's inclusion fence), by a step that never comes closer to a capsule's core (the other
+    vehicle) than ``point`` is; None when there is none (hold)."""
     if not inside:
         return None
     union = shapely.union_all([m.geom for m in inside]).buffer(clearance_m, quad_segs=8)
@@ -143,6 +187,17 @@ def give_way_target(point: np.ndarray, inside: list[Moving], obstacles: Obstacle
         pts = pts[(pts[:, 0] >= b[0] + m) & (pts[:, 0] <= b[2] - m) & (pts[:, 1] >= b[1] + m) & (pts[:, 1] <= b[3] - m)]
         if not len(pts):
             return None
+    here = np.asarray(point, dtype=float).reshape(2)
+    for held in inside:
+        if held.kind != "capsule" or held.core is None or not len(pts):
+            continue
+        # never step closer to the other vehicle (or where it may be flying) than it is now:
+        # a give-way target across the hull would lead the vehicle through it
+        d0 = float(held.core.distance(Point(here)))
+        segs = shapely.linestrings(np.stack([np.broadcast_to(here, pts.shape), pts], axis=1))
+        pts = pts[shapely.distance(segs, held.core) >= d0 - 1e-6]
+    if not len(pts):
+        return None
     pts = pts[np.argsort(np.hypot(*(pts - point).T), kind="stable")]
     ok = obstacles.steps_valid(np.asarray(point, dtype=float), pts)
     hit = np.flatnonzero(ok)

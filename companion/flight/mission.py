@@ -201,6 +201,8 @@ class MissionRunner(PlanLoop):
         st = v.stream_stats()
         r.setpoints_sent, r.setpoint_rate_hz = st.sent, st.rate_hz
         r.max_stream_gap_s = v.max_stream_gap_s
+        r.target_latency_s = v.targets.max_latency_s if v.targets.reports else None
+        r.holds_kept_target = v.holds_kept_target
         r.link_counters = v.link.counters.as_dict()
         r.planner_mode = self.planner.mode
         r.breaches = self.breach.count

@@ -33,6 +33,10 @@ class MissionResult:
     link_counters: dict = field(default_factory=dict)
     time_scale: float = 1.0
     max_stream_gap_s: float = 0.0
+    #: The longest a streamed target waited for the vehicle's report of it (vehicle s; None: the
+    #: vehicle never reported a target), and the holds that kept the target because it was late.
+    target_latency_s: float | None = None
+    holds_kept_target: int = 0
     planner_mode: str = ""
     #: Zone breaches: what the vehicle reported (FENCE_STATUS, STATUSTEXT) and the measured track showed.
     breaches: int = 0
@@ -76,6 +80,8 @@ class MissionResult:
                 "setpoint_rate_vehicle_hz": round(self.setpoint_rate_hz / self.time_scale, 1)}
                if self.time_scale != 1.0 else {}),
             "max_setpoint_gap_ms": round(self.max_stream_gap_s * 1e3, 1), "planning_cycles": self.cycles, "plan_p50_ms": round(self.plan_ms(50), 2), "plan_p99_ms": round(self.plan_ms(99), 2),
+            **({"target_latency_s": round(self.target_latency_s, 2)} if self.target_latency_s is not None else {}),
+            **({"holds_kept_target": self.holds_kept_target} if self.holds_kept_target else {}),
             "planner": self.planner_mode, "origin": self.origin_source, "dialect": self.dialect, **sensed,
         }
 

@@ -169,13 +169,18 @@ class PlanLoop:
         if self.feed is not None:
             self.feed.commit(current, target)
 
+    def _admitted(self, current: np.ndarray, target: np.ndarray) -> bool:
+        """The feed's word on streaming ``target`` (True without a feed)."""
+        return self.feed is None or self.feed.admits(current, target)
+
     def _hold_for_feed(self, current: np.ndarray) -> None:
-        """Hold where the vehicle is (guided) and say so to the feed."""
+        """Hold where the vehicle is (guided) — or keep the target, when setpoints are late and the
+        hold would be a move the feed refuses (Vehicle.hold_here) — and say so to the feed."""
         v = self.vehicle
         if v.commanding:
             v.hold_here()
-            if self.feed is not None:
-                self.feed.commit(current, current)
+            if self.feed is not None and v.setpoint_ne is not None:
+                self.feed.commit(current, v.setpoint_ne)
 
     async def _give_way(self, cur: np.ndarray, alt_m: float, period: float) -> bool:
         """Inside a moving obstacle: fly the feed's give-way target (if its step is clear), else
@@ -186,7 +191,7 @@ class PlanLoop:
             return False
         self.stuck.reset()
         target = feed.give_way(self.world, cur)
-        clear = target is not None and self.step_is_clear(cur, target)
+        clear = target is not None and self.step_is_clear(cur, target) and self._admitted(cur, target)
         if not self._giving_way:
             self._event("give_way", inside=list(feed.inside), target_ne=None if not clear else target)
             self._giving_way = True
@@ -262,8 +267,8 @@ class PlanLoop:
                     return
                 # over the waypoint but not yet at its altitude: hold it there (if that short
                 # segment is clear, as every target must be) until the climb or descent ends
-                if v.commanding and self.step_is_clear(cur, goal):
-                    v.set_setpoint(goal, alt_m)
+                if v.commanding and self.step_is_clear(cur, goal) and self._admitted(cur, goal):
+                    self._stream(cur, goal, alt_m)
                 self.stuck.observe(d)
                 stuck = self.stuck.stuck_reason()
                 if stuck is not None:
@@ -290,7 +295,8 @@ class PlanLoop:
                 self.result.fuse_times_s.append(self._fuse_s)
             self.result.cycles += 1
             self._last_plan_s = step.time_s
-            ok = step.feasible and not np.array_equal(step.next_ne, cur) and self.step_is_clear(cur, step.next_ne)
+            ok = (step.feasible and not np.array_equal(step.next_ne, cur) and self.step_is_clear(cur, step.next_ne)
+                  and self._admitted(cur, step.next_ne))
             self.flog.write("cycle", leg=self._leg, pos_ne=cur, target_ne=step.next_ne if ok else None, goal_ne=goal,
                             plan_ms=step.time_s * 1e3, feasible=bool(step.feasible), clear=ok, reason=step.reason,
                             mode=v.state.mode)
@@ -400,7 +406,8 @@ class PlanLoop:
                     self.flog.write("event", event="sensed_blocked", target_ne=target)
                     v.hold_here()
                     return
-            if self._refresh_feed() and not self.step_is_clear(v.position_ne(), target):
+            if self._refresh_feed() and not (self.step_is_clear(v.position_ne(), target)
+                                             and self._admitted(v.position_ne(), target)):
                 # another vehicle or an aircraft now blocks the way to the target: stop here, replan
                 pos = v.position_ne()
                 self.flog.write("event", event="moving_blocked", target_ne=target, pos_ne=pos)

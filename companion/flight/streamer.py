@@ -14,7 +14,7 @@ import asyncio
 import math
 import time
 from dataclasses import dataclass
-from typing import Literal
+from typing import Callable, Literal
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mav2
@@ -57,6 +57,10 @@ class SetpointStreamer(VehicleCommands):
         self.last_stream_gap: tuple[float, float] | None = None
         self._stream_started: float | None = None
         self._stream_first_send: float | None = None
+        #: Says whether a hold at the measured position may be streamed (a fleet member's feed);
+        #: None: always. A refused hold keeps the current target.
+        self.hold_guard: Callable[[np.ndarray], bool] | None = None
+        self.holds_kept_target = 0
 
     # ------------------------------------------------------------------ reads of the control
     @property
@@ -112,6 +116,7 @@ class SetpointStreamer(VehicleCommands):
         self.link.send(msg)
         self.setpoints_sent += 1
         now = time.monotonic()
+        self.targets.sent(target_ne, now * self.time_scale)
         if self._stream_first_send is None:
             self._stream_first_send = now
         if self._gap_ref is not None:
@@ -152,4 +157,12 @@ class SetpointStreamer(VehicleCommands):
         """Hold in the guided mode: stream the current measured position as the target (the vehicle
         holds where its own estimate says it is, without sticks, and the companion can go on
         from here without a mode change)."""
-        self.control.hold_at(self.position_ne(), "hold here")
+        here = self.position_ne()
+        current = self.control.target_ne
+        if current is not None and self.commanding and self.hold_guard is not None and not self.hold_guard(here):
+            # setpoints are late: the vehicle is past ``here`` by now and the hold would send it back
+            # through another's way; it keeps its target instead, which was admitted when streamed
+            self.holds_kept_target += 1
+            self.control.hold_at(current, "hold: keep the target")
+            return
+        self.control.hold_at(here, "hold here")

@@ -26,6 +26,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 from companion.flight.dialects import ARDUPILOT, Dialect
 from companion.flight.errors import NotReady
+from companion.flight.target_ledger import TargetLedger
 from companion.flight.trust import PositionTrust, TrustConfig
 from companion.geo.frames import LocalFrame
 from companion.mavlink.link import Link
@@ -92,6 +93,8 @@ class VehicleTelemetry:
         self.pose: PoseHistory | None = None
         self.sensor_sink: Callable[[Any, float], None] | None = None
         self.sensor_components: frozenset[int] = frozenset()
+        #: The targets sent that the vehicle may still be flying to (companion/flight/target_ledger.py).
+        self.targets = TargetLedger()
         self._remove = link.add_listener(self._on_message)
         self._remove_text = link.add_text_listener(self._on_text)
 
@@ -166,10 +169,26 @@ class VehicleTelemetry:
             s.landed_state = m.landed_state
         elif t == "FENCE_STATUS":
             s.fence_breaches = m.breach_count
+        elif t in ("POSITION_TARGET_LOCAL_NED", "POSITION_TARGET_GLOBAL_INT"):
+            self._on_target_report(m, t, now_v)
         elif t == "STATUSTEXT":
             text = m.text if isinstance(m.text, str) else bytes(m.text).decode("utf-8", "replace")
             s.statustexts.append((now, m.severity, text.rstrip("\x00")))
             log.info("vehicle: %s", text)
+
+    def _on_target_report(self, m, t: str, now_v: float) -> None:
+        """The target the vehicle applies (its position bits, planning frame) retires the ones sent before it."""
+        if m.type_mask & 0x7:  # position ignored: a velocity or acceleration target
+            return
+        if t == "POSITION_TARGET_LOCAL_NED":
+            if self.origin_source != "GPS_GLOBAL_ORIGIN":
+                return  # LOCAL_NED is relative to the EKF origin, which is then not the planning origin
+            ne = np.array([m.x, m.y], dtype=float)
+        else:
+            if self.frame is None:
+                return
+            ne = self.frame.to_local(np.array([m.lat_int / 1e7]), np.array([m.lon_int / 1e7]))[0]
+        self.targets.reported(ne, now_v)
 
     def _on_text(self, vt) -> None:
         if self.target is not None and (vt.src_system, vt.src_component) != self.target:

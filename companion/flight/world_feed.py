@@ -33,6 +33,10 @@ class WorldFeed(Protocol):
     def inside(self) -> tuple[str, ...]:
         """The moving obstacles that hold the vehicle now."""
 
+    def admits(self, current_ne: np.ndarray, target_ne: np.ndarray) -> bool:
+        """Whether ``target_ne`` may be streamed from ``current_ne``, given every target the
+        vehicle may still be flying to (checked right before streaming, like the step)."""
+
     def commit(self, current_ne: np.ndarray, target_ne: np.ndarray) -> None:
         """``target_ne`` has just been streamed."""
 

@@ -138,3 +138,48 @@ def test_a_fleet_member_plans_in_the_area_inset_by_the_margin():
     assert _inset((0.0, 0.0, 100.0, 60.0), 2.0) == (2.0, 2.0, 98.0, 58.0)
     x0, y0, x1, y1 = _inset((0.0, 0.0, 4.0, 4.0), 2.0)  # a tiny area is never inverted
     assert x0 < x1 and y0 < y1
+
+
+@settings(max_examples=60, deadline=None)
+@given(pts=st.lists(st.tuples(coord, coord), min_size=1, max_size=7), r=st.floats(0.5, 20))
+def test_a_hull_capsule_contains_every_point_grown_by_the_radius(pts, r):
+    """A member with pending targets is the hull of its position and all of them, grown: shapely's
+    own buffer of that hull is the oracle."""
+    from shapely.geometry import MultiPoint
+
+    from companion.fleet.separation import hull_capsule
+
+    p = np.array(pts, dtype=float)
+    shape, geom, core = hull_capsule(p, r)
+    true = MultiPoint(p).convex_hull.buffer(r, quad_segs=64)
+    assert geom.buffer(1e-6).covers(true.buffer(-1e-3 * r))
+    assert core.buffer(1e-6).covers(MultiPoint(p).convex_hull) or len({tuple(x) for x in p}) <= 2
+    assert shape.kind in ("circle", "polygon")
+
+
+def test_the_others_see_every_target_a_member_may_still_be_flying_to():
+    cfg = FleetConfig(separation_m=5.0)
+    b, (a, c) = _board((1, 0, (0, 0), (0, 0)), (2, 0, (100, 0), (0, 0)))
+    a.target = np.array([0.0, 5.0])
+    a.pending = lambda: np.array([[30.0, 0.0], [0.0, 5.0]])  # an old target, still on its way
+    cap = next(m for m in member_obstacles(c, b.others(2), cfg) if m.kind == "capsule")
+    assert cap.geom.covers(Point(33.0, 0.0)) and cap.geom.covers(Point(15.0, 2.0))
+    assert not cap.geom.covers(Point(40.0, 0.0))
+
+
+def test_giving_way_never_steps_across_the_other_vehicle():
+    """Inside another's capsule, just beside it: the way out is away from it, never through it
+    (the nearest exit on the far side would lead the vehicle past the other at arm's length)."""
+    from companion.fleet.separation import Moving, hull_capsule
+
+    other = np.array([[0.0, 0.0], [0.0, 0.1]])
+    shape, geom, core = hull_capsule(other, 8.0)
+    inside = [Moving("fleet:2:capsule", shape, geom, "capsule", core)]
+    p = np.array([0.0, -2.0])  # 2 m south of the other
+    # a wall just south of the vehicle: the only near exits are east, west or north, across it
+    walls = ObstacleSet(rects=np.array([[-30.0, -30.0, 30.0, -4.0]]))
+    t = give_way_target(p, inside, walls, clearance_m=3.0)
+    assert t is not None
+    seg = LineString([p, t])
+    assert seg.distance(core) >= core.distance(Point(p)) - 1e-6
+    assert t[1] < 0.5  # east or west along the wall, not over the top of the other
