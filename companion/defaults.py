@@ -66,6 +66,7 @@ SENSED_SPEEDUP: Final = 5.0                      # bench sensed: "in the loop at
 
 # ---------------------------------------------------------------- a fleet (beeline fly --fleet, demo of a fleet map)
 SEPARATION_M: Final = 5.0                        # least horizontal distance between two vehicles of the fleet
+FLEET_SHAPE_SLACK_M: Final = 1.0                  # another vehicle's shapes are grown by this and rebuilt when it moved farther
 FLEET_ACCEL_MPS2: Final = 2.5                    # braking used for another vehicle's stopping distance (WPNAV_ACCEL)
 ROUTE_AHEAD_M: Final = 30.0                      # the most of a vehicle's route ahead the ones giving way keep clear
 WAY_MIN_M: Final = 10.0                          # ... the least (a vehicle standing still)

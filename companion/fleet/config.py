@@ -31,6 +31,8 @@ class FleetConfig:
     traffic_vertical_m: float = defaults.TRAFFIC_VERTICAL_M
     traffic_timeout_s: float = defaults.TRAFFIC_TIMEOUT_S
     give_way_timeout_s: float = defaults.GIVE_WAY_TIMEOUT_S
+    #: another vehicle's shapes are grown by this much and rebuilt only when it moved farther (m)
+    shape_slack_m: float = defaults.FLEET_SHAPE_SLACK_M
     #: a member stuck among the others holds, waits and tries again at least this many times
     stuck_retries: int = defaults.FLEET_STUCK_RETRIES
 
@@ -40,7 +42,8 @@ class FleetConfig:
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ConfigError(f"{name} must be a number > 0, got {v!r}")
         self.check_retries()
-        for name in ("route_ahead_m", "way_min_m", "way_time_s", "traffic_lookahead_s", "traffic_vertical_m"):
+        for name in ("route_ahead_m", "way_min_m", "way_time_s", "traffic_lookahead_s", "traffic_vertical_m",
+                     "shape_slack_m"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ConfigError(f"{name} must be a number >= 0, got {v!r}")

@@ -42,6 +42,7 @@ class MemberFeed:
         self._bounds: np.ndarray | None = None
         self._in_world: dict[str, str] = {}  # id -> shape digest of what this feed put in the world
         self._moving: list[Moving] = []
+        self._built: dict = {}  # the others' shapes as last built (separation.member_obstacles' cache)
         self._inside: list[Moving] = []
         self._waiting_since: float | None = None
         self._remove: Callable[[], None] | None = None
@@ -113,7 +114,8 @@ class MemberFeed:
         except Exception:  # noqa: BLE001
             return False
         alt = None if v.state.global_position is None else float(v.state.global_position[2])
-        moving = member_obstacles(self.member, self.board.others(self.member.sysid), self.cfg)
+        moving = member_obstacles(self.member, self.board.others(self.member.sysid), self.cfg, self._built,
+                                  self.cfg.shape_slack_m)
         moving += self.traffic.obstacles(v.frame, now_s, alt)
         self._moving = moving
         self._inside = containing(moving, cur)

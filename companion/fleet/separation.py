@@ -126,36 +126,73 @@ def route_ahead(pos: np.ndarray, target: np.ndarray | None, path: np.ndarray | N
     return np.vstack(out) if len(out) > 1 else np.vstack([line[0], line[0]])
 
 
-def member_obstacles(me: Member, others: list[Member], cfg: FleetConfig) -> list[Moving]:
+@dataclass(slots=True)
+class _Built:
+    """The shapes built for one other member, and what they stay valid for."""
+
+    pos: np.ndarray
+    radius_m: float
+    way_m: float
+    target: np.ndarray | None
+    pending: np.ndarray
+    route: np.ndarray | None
+    way: bool
+    moving: list[Moving]
+
+
+def member_obstacles(me: Member, others: list[Member], cfg: FleetConfig,
+                     cache: dict[int, _Built] | None = None, slack_m: float = 0.0) -> list[Moving]:
     """The capsules of every other member and the ways of those that outrank ``me``, in ``me``'s
     planning frame. A member that ended its flight on the ground is none (the others fly over
     it at their altitude: separation is a 3-D distance); a lost one stays where it was last seen,
-    with the target it was last given."""
+    with the target it was last given.
+
+    With a ``cache`` (one per observer), shapes are built grown by ``slack_m`` and reused while
+    the other has moved less than its radius allows (the grown shape still contains the one it
+    would get now) and its targets are the same: the world, and every check on it, then changes
+    only when another vehicle really moved or re-aimed, not with every telemetry message."""
     out: list[Moving] = []
     for o in others:
         s = o.read()
-        if s is None:
-            continue
+        if s is None or o.status == ENDED:
+            continue  # an ENDED one landed at the end of its flight: the others pass over it at their altitude
         shift = -me.offset
         pos = s.pos + shift
         speed = float(np.hypot(*s.vel))
         radius = cfg.separation_m + cfg.stopping_m(speed)
-        if o.status == ENDED:
-            continue  # landed at the end of its flight: the others pass over it at their altitude
         target = None if o.target is None else o.target + shift
+        pending = o.pending() + shift
+        route = None if o.route is None else o.route + shift
+        way = o.rank < me.rank and route is not None and s.airborne
+        way_m = cfg.way_m(speed)
+        old = None if cache is None else cache.get(o.sysid)
+        if (old is not None and old.way == way and radius + float(np.hypot(*(pos - old.pos))) <= old.radius_m
+                and way_m <= old.way_m and _same(old.target, target) and _same(old.pending, pending)
+                and (not way or _same(old.route, route))):
+            out.extend(old.moving)
+            continue
+        r_built = radius + slack_m
         pts = [pos[None]]
         if target is not None:
             pts.append(target[None])
-        pending = o.pending()
         if len(pending):
-            pts.append(pending + shift)
-        shape, geom, core = hull_capsule(np.vstack(pts), radius)
-        out.append(Moving(f"fleet:{o.sysid}:capsule", shape, geom, "capsule", core))
-        if o.rank < me.rank and o.route is not None and s.airborne:
-            route = route_ahead(pos, target, o.route + shift, cfg.way_m(speed))
-            shape, geom = polyline(route, radius)
-            out.append(Moving(f"fleet:{o.sysid}:way", shape, geom, "way", LineString(route)))
+            pts.append(pending)
+        shape, geom, core = hull_capsule(np.vstack(pts), r_built)
+        built = [Moving(f"fleet:{o.sysid}:capsule", shape, geom, "capsule", core)]
+        way_built = min(cfg.route_ahead_m, way_m + 2.0 * slack_m) if slack_m > 0 else way_m
+        if way:
+            assert route is not None
+            ahead = route_ahead(pos, target, route, way_built)
+            shape, geom = polyline(ahead, r_built)
+            built.append(Moving(f"fleet:{o.sysid}:way", shape, geom, "way", LineString(ahead)))
+        if cache is not None:
+            cache[o.sysid] = _Built(pos, r_built, way_built, target, pending, route, way, built)
+        out.extend(built)
     return out
+
+
+def _same(a: np.ndarray | None, b: np.ndarray | None) -> bool:
+    return (a is None and b is None) or (a is not None and b is not None and np.array_equal(a, b))
 
 
 def containing(moving: list[Moving], point: np.ndarray) -> list[Moving]:

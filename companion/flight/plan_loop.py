@@ -170,7 +170,14 @@ class PlanLoop:
             self.feed.commit(current, target)
 
     def _admitted(self, current: np.ndarray, target: np.ndarray) -> bool:
-        """The feed's word on streaming ``target`` (True without a feed)."""
+        """Whether ``target`` may be streamed beyond its step from ``current``: while targets sent
+        are not yet reported by the vehicle (a late link, companion/flight/target_ledger.py), it
+        may receive this one anywhere on its way through them, so the step from each of them must
+        be clear too; and the feed's word (the others of a fleet; True without a feed)."""
+        v = self.vehicle
+        pending = v.targets.pending(v.vehicle_time_s())
+        if len(pending) > 1 and not all(self.step_is_clear(p, target) for p in pending):
+            return False
         return self.feed is None or self.feed.admits(current, target)
 
     def _hold_for_feed(self, current: np.ndarray) -> None:

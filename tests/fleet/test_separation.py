@@ -183,3 +183,27 @@ def test_giving_way_never_steps_across_the_other_vehicle():
     seg = LineString([p, t])
     assert seg.distance(core) >= core.distance(Point(p)) - 1e-6
     assert t[1] < 0.5  # east or west along the wall, not over the top of the other
+
+
+@settings(max_examples=60, deadline=None)
+@given(dx=st.floats(-1.5, 1.5), dy=st.floats(-1.5, 1.5), v1=st.floats(0, 5), v2=st.floats(0, 5))
+def test_cached_shapes_are_reused_only_while_they_contain_the_fresh_ones(dx, dy, v1, v2):
+    """A member's shapes are built grown by the slack and reused while the other moved less than
+    that: whenever one is reused, it covers what would be built now (shapely decides)."""
+    cfg = FleetConfig(separation_m=5.0)
+    pos = [np.array([0.0, 0.0]), np.array([dx, dy])]
+    vel = [np.array([v1, 0.0]), np.array([v2, 0.0])]
+    k = [0]
+    b, (hi, lo) = _board((1, 0, (0, 0), (0, 0)), (2, 0, (50, 0), (0, 0)))
+    hi.sample = lambda: Sample(pos[k[0]], vel[k[0]], 0.0, True)
+    hi.target, hi.route = np.array([5.0, 0.0]), np.array([[40.0, 0.0]])
+    cache: dict = {}
+    first = member_obstacles(lo, b.others(2), cfg, cache, slack_m=1.0)
+    k[0] = 1
+    again = member_obstacles(lo, b.others(2), cfg, cache, slack_m=1.0)
+    fresh = member_obstacles(lo, b.others(2), cfg)
+    reused = all(a is c for a, c in zip(first, again))
+    for got, want in zip(again, fresh):
+        assert got.geom.buffer(1e-6).covers(want.geom), (reused, got.kind)
+    if np.hypot(dx, dy) > 1.0 and v2 >= v1:  # moved beyond the slack, its radius not shrunk: rebuilt
+        assert not reused

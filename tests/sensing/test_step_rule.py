@@ -12,6 +12,7 @@ import pytest
 
 from companion.flight.mission_config import MissionConfig
 from companion.flight.plan_loop import PlanLoop
+from companion.flight.target_ledger import TargetLedger
 from companion.geo.fences import FenceSet
 from companion.planning.planner import Step
 from companion.sensing import SensorConfig
@@ -39,6 +40,7 @@ class FakeVehicle:
         self.now = 100.0
         self.link = None
         self.sink = None
+        self.targets = TargetLedger()  # nothing sent through a link: never a late target
 
     def vehicle_time_s(self, monotonic_s=None) -> float:
         return self.now
