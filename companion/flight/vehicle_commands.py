@@ -10,7 +10,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import time
-from typing import NoReturn
+from typing import Callable, NoReturn
 
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
@@ -48,10 +48,12 @@ class VehicleCommands(VehicleTelemetry):
 
     async def command(self, cmd: int, p1: float = 0.0, p2: float = 0.0, p3: float = 0.0, p4: float = 0.0,
                       p5: float = 0.0, p6: float = 0.0, p7: float = 0.0, timeout_s: float | None = None,
-                      retries: int | None = None) -> int:
+                      retries: int | None = None, done: Callable[[], bool] | None = None) -> int:
         """COMMAND_LONG and wait for its COMMAND_ACK; returns MAV_RESULT_ACCEPTED or raises.
 
-        IN_PROGRESS extends the wait (no resend); a timeout is retried with ``confirmation`` + 1.
+        IN_PROGRESS extends the wait (no resend); a timeout is retried with ``confirmation`` + 1 —
+        unless ``done()`` says the command already took effect (a late ACK on a slow link: the
+        vehicle would execute the resend too, e.g. a mode change again after the next one).
         """
         assert self.target is not None, "wait_ready() first"
         target = self.target  # locked once by wait_ready, never replaced
@@ -72,6 +74,8 @@ class VehicleCommands(VehicleTelemetry):
                         ack = await self.link.recv_match(
                             "COMMAND_ACK", lambda m: m.command == cmd and m.get_srcSystem() == target[0], timeout_s=deadline)
                     except LinkTimeout:
+                        if done is not None and done():
+                            return mav2.MAV_RESULT_ACCEPTED
                         timeouts += 1
                         break
                     if ack.result == mav2.MAV_RESULT_IN_PROGRESS:
@@ -127,7 +131,7 @@ class VehicleCommands(VehicleTelemetry):
         p1, p2, p3 = self.dialect.set_mode_params(mode)
         if self.state.mode == mode:
             return
-        await self.command(mav2.MAV_CMD_DO_SET_MODE, p1, p2, p3)
+        await self.command(mav2.MAV_CMD_DO_SET_MODE, p1, p2, p3, done=lambda: self.state.mode == mode)
         await self.wait_until(lambda: self.state.mode == mode, timeout_s, f"mode {mode}")
 
     async def arm(self, timeout_s: float = 5.0) -> None:

@@ -86,6 +86,26 @@ async def test_set_mode_waits_for_heartbeat():
         assert v.state.mode == "GUIDED"
 
 
+async def test_a_mode_change_whose_ack_is_lost_is_not_sent_again_once_the_heartbeat_shows_it():
+    """A slow link loses or delays the ACK: resending DO_SET_MODE after the vehicle already changed
+    mode would make it change again later (after our next mode change, a duplicate BRAKE)."""
+    async with connected() as (fake, v):
+        await v.wait_ready(5, origin_wait_s=0.1)
+        answer = fake.handle
+
+        def no_ack_for_modes(m):
+            if m.get_type() == "COMMAND_LONG" and m.command == mav2.MAV_CMD_DO_SET_MODE:
+                fake.commands.append(m)
+                fake.custom_mode = int(m.param2)  # applied, and the ACK lost
+                return
+            answer(m)
+
+        fake.handle = no_ack_for_modes
+        await v.set_mode("GUIDED")
+        assert v.state.mode == "GUIDED"
+        assert len([c for c in fake.commands if c.command == mav2.MAV_CMD_DO_SET_MODE]) == 1
+
+
 async def test_no_vehicle_is_not_ready():
     async with open_link(LinkConfig(url="udpin:127.0.0.1:0")) as link:
         v = Vehicle(link)
