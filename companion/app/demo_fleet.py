@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from companion import defaults
-from companion.exits import EXIT_BREACH, EXIT_FAILED, EXIT_OK
+from companion.exits import EXIT_OK
 
 if TYPE_CHECKING:
     from companion.fleet.config import FleetConfig
@@ -52,17 +52,16 @@ class FleetDemoResult:
 
     @property
     def ok(self) -> bool:
-        return (self.fleet.exit_code == EXIT_OK and all(m.result.reached for m in self.fleet.members)
-                and not any(self.breaches.values()) and self.separation_held)
+        return self.exit_code == EXIT_OK
 
     @property
     def exit_code(self) -> int:
-        if self.ok:
-            return EXIT_OK
-        if any(self.breaches.values()) or not self.separation_held:
-            return EXIT_BREACH
-        code = self.fleet.exit_code
-        return code if code != EXIT_OK else EXIT_FAILED
+        """The fleet's rule (companion/fleet/runner.py) on the companion's measurements and the
+        vehicles' truth together: a breach or a loss of separation either one saw is exit 8."""
+        from companion.fleet.runner import fleet_exit_code
+
+        return fleet_exit_code(self.fleet.members, self.separation_held and self.fleet.separation_held,
+                               breached=any(self.breaches.values()))
 
     @property
     def reason(self) -> str:

@@ -64,15 +64,22 @@ class FleetResult:
 
     @property
     def exit_code(self) -> int:
-        """0 only when every member arrived (exit 0) and separation held; a loss of separation
-        is EXIT_BREACH, as a zone breach is; else the first member's non-zero code."""
-        codes = [m.result.exit_code for m in self.members]
-        if any(c == EXIT_BREACH for c in codes) or not self.separation_held:
-            return EXIT_BREACH
-        for m in self.members:
-            if m.result.exit_code != EXIT_OK or not m.result.reached:
-                return m.result.exit_code if m.result.exit_code != EXIT_OK else EXIT_FAILED
-        return EXIT_OK if self.members else EXIT_FAILED
+        """:func:`fleet_exit_code` of the members and the separation the companion measured."""
+        return fleet_exit_code(self.members, self.separation_held)
+
+
+def fleet_exit_code(members: list[MemberOutcome], separation_held: bool, breached: bool = False) -> int:
+    """The one rule of a fleet's exit: 0 only when every member arrived (exit 0), nothing
+    ``breached`` and the separation held; a loss of separation is EXIT_BREACH, as a zone breach
+    is; else the first member's non-zero code. The companion passes what it measured; the demo
+    passes the vehicles' truth as well."""
+    codes = [m.result.exit_code for m in members]
+    if breached or not separation_held or any(c == EXIT_BREACH for c in codes):
+        return EXIT_BREACH
+    for m in members:
+        if m.result.exit_code != EXIT_OK or not m.result.reached:
+            return m.result.exit_code if m.result.exit_code != EXIT_OK else EXIT_FAILED
+    return EXIT_OK if members else EXIT_FAILED
 
 
 async def fly_fleet_async(specs: list[MemberSpec], cfg: FleetConfig, fences: FenceSet | None = None,

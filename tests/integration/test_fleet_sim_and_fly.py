@@ -10,27 +10,15 @@ import re
 import signal
 import subprocess
 import sys
-import threading
 from pathlib import Path
 
 import pytest
 
+from tests.processes import read_lines
+
 pytestmark = [pytest.mark.timeout(240), pytest.mark.slow]
 
 ROOT = Path(__file__).resolve().parents[2]
-
-
-def _lines(proc: subprocess.Popen, n: int, timeout_s: float = 30.0) -> list[str]:
-    out: list[str] = []
-
-    def read() -> None:
-        for _ in range(n):
-            out.append(proc.stdout.readline())  # type: ignore[union-attr]
-
-    t = threading.Thread(target=read, daemon=True)
-    t.start()
-    t.join(timeout_s)
-    return out
 
 
 def test_sim_vehicles_and_fly_fleet_swap_two_homes_head_on(tmp_path):
@@ -39,7 +27,7 @@ def test_sim_vehicles_and_fly_fleet_swap_two_homes_head_on(tmp_path):
                             "--speedup", "10", "--listen", "udp:127.0.0.1:0", "--out", "none"],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT)
     try:
-        lines = _lines(sim, 2)
+        lines = read_lines(sim, 2, timeout_s=30.0)
         assert len(lines) == 2 and all(ln.startswith("SIM LISTEN") for ln in lines), lines
         ports = [int(ln.split()[3]) for ln in lines]
         fleet = tmp_path / "fleet.json"

@@ -7,7 +7,6 @@ import os
 import signal
 import subprocess
 import sys
-import threading
 from pathlib import Path
 
 import pytest
@@ -18,6 +17,7 @@ from sim.cli import build_parser, config_from_args, main
 from sim.fences import Origin
 from sim.fleet_cli import fleet_configs
 from sim.log import read_log
+from tests.processes import read_lines
 
 MAV = mavutil.mavlink
 ROOT = Path(__file__).resolve().parents[2]
@@ -32,18 +32,6 @@ def _traffic_file(tmp_path: Path, obj: object | None = None) -> str:
     return str(p)
 
 
-def _readlines(proc: subprocess.Popen, n: int, timeout_s: float = 20.0) -> list[str]:
-    lines: list[str] = []
-
-    def read() -> None:
-        for _ in range(n):
-            lines.append(proc.stdout.readline())  # type: ignore[union-attr]
-    t = threading.Thread(target=read, daemon=True)
-    t.start()
-    t.join(timeout_s)
-    return lines
-
-
 @pytest.mark.timeout(60)
 def test_three_vehicles_print_one_line_each_and_stop_cleanly_on_sigint(tmp_path):
     log = tmp_path / "fleet.jsonl"
@@ -52,7 +40,7 @@ def test_three_vehicles_print_one_line_each_and_stop_cleanly_on_sigint(tmp_path)
                              "--out", "none", "--speedup", "5", "--log", str(log), "--traffic", _traffic_file(tmp_path)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT)
     try:
-        lines = _readlines(proc, 3)
+        lines = read_lines(proc, 3)
         assert len(lines) == 3 and all(line.startswith("SIM LISTEN 127.0.0.1 ") for line in lines), lines
         parsed = [line.split() for line in lines]
         assert [int(p[4]) for p in parsed] == [1, 2, 3] and len({int(p[3]) for p in parsed}) == 3
