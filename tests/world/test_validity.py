@@ -58,7 +58,10 @@ def test_signed_clearance_matches_shapely_outside_the_raw_zones(case):
         want = pt.distance(raw) - w.margin_m
         assert abs(ci - want) < TOL, (pi, ci, want)
         if not inflated.contains(pt):
-            assert abs(ci - pt.distance(inflated)) < TOL
+            # the exact check is the one above; this oracle's buffer is a polygon, and where shapely
+            # joins the arcs of neighbouring vertices it was seen 0.27 % of the margin off the true
+            # buffer (hypothesis found 5.5 mm at a 2 m margin): 1 % of the margin is its tolerance
+            assert abs(ci - pt.distance(inflated)) < TOL + 0.01 * w.margin_m
         if abs(ci) > TOL:
             assert check.points_valid(pi[None])[0] == (ci > 0)
 
