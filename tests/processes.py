@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import threading
+from pathlib import Path
 
 
 def read_lines(proc: subprocess.Popen, n: int, timeout_s: float = 20.0) -> list[str]:
@@ -19,3 +21,15 @@ def read_lines(proc: subprocess.Popen, n: int, timeout_s: float = 20.0) -> list[
     t.start()
     t.join(timeout_s)
     return lines
+
+
+def alive(pid: int) -> bool:
+    """Whether process ``pid`` runs (a zombie, exited but not yet reaped, does not)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    try:
+        return " Z " not in Path(f"/proc/{pid}/stat").read_text().split(")", 1)[1][:4]
+    except OSError:
+        return False

@@ -28,6 +28,7 @@ class TargetLedger:
         self._pending: deque[tuple[float, np.ndarray]] = deque()
         self.reports = 0
         self.dropped = 0
+        self._head_reported = False  # the oldest pending target was reported (its latency is counted)
         #: the longest a target waited for the vehicle's report (vehicle s): the command latency
         self.max_latency_s = 0.0
 
@@ -39,6 +40,7 @@ class TargetLedger:
         self._pending.append((float(now_s), p.copy()))
         if len(self._pending) > MAX_PENDING:
             self._pending.popleft()
+            self._head_reported = False
             self.dropped += 1
         self._expire(now_s)
 
@@ -54,15 +56,18 @@ class TargetLedger:
                 break
         if hit is None:
             return
-        self.max_latency_s = max(self.max_latency_s, float(now_s) - self._pending[hit][0])
+        if hit > 0 or not self._head_reported:  # its first report: how long it took to arrive
+            self.max_latency_s = max(self.max_latency_s, float(now_s) - self._pending[hit][0])
         for _ in range(hit):
             self._pending.popleft()
+        self._head_reported = True
 
     def _expire(self, now_s: float) -> None:
         if self.reports:
             return  # a vehicle that reports: only its reports retire targets
         while len(self._pending) > 1 and now_s - self._pending[0][0] > self.keep_s:
             self._pending.popleft()
+            self._head_reported = False
 
     def pending(self, now_s: float) -> np.ndarray:
         """The targets the vehicle may still fly to (K, 2), oldest first (K = 0 before any was sent)."""
@@ -74,6 +79,3 @@ class TargetLedger:
     def unconfirmed(self, now_s: float) -> int:
         """How many targets were sent after the one the vehicle last reported (0: it is in step)."""
         return max(len(self.pending(now_s)) - 1, 0)
-
-    def clear(self) -> None:
-        self._pending.clear()

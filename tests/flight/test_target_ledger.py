@@ -19,6 +19,8 @@ def test_a_target_stays_pending_until_the_vehicle_reports_it_or_a_later_one():
     assert led.max_latency_s == 2.5  # sent at 1.0, first reported at 3.5
     led.reported(np.array([10.0, 0.0]), 4.0)
     assert led.pending(4.0).tolist() == [[10, 0]] and led.unconfirmed(4.0) == 0
+    led.reported(np.array([10.0, 0.0]), 60.0)  # still reporting it a minute on: no later arrival
+    assert led.max_latency_s == 2.5
 
 
 def test_a_report_that_matches_no_target_changes_nothing():

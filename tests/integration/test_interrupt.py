@@ -16,6 +16,7 @@ from pathlib import Path
 import pytest
 
 from sim import MockVehicle, VehicleConfig
+from tests.processes import alive
 
 pytestmark = [pytest.mark.timeout(120), pytest.mark.slow]
 
@@ -38,17 +39,6 @@ def _group_members(pgid: int) -> list[int]:
         if pgrp == pgid and state != "Z":
             out.append(int(d.name))
     return out
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    try:
-        return " Z " not in Path(f"/proc/{pid}/stat").read_text().split(")", 1)[1][:4]
-    except OSError:
-        return False
 
 
 @pytest.mark.skipif(not Path("/proc").is_dir(), reason="reads /proc to find left-over processes")
@@ -94,7 +84,7 @@ async def test_ctrl_c_mid_flight_holds_and_exits_130(dialect, tmp_path):
     records = [json.loads(line) for line in log.read_text().splitlines() if line.strip()]
     workers = [r.get("pid") for r in records if r.get("event") == "planner"]
     assert workers and workers[0] is not None, "the flight log names the planner worker process"
-    assert not _alive(workers[0])
+    assert not alive(workers[0])
     assert any(r.get("event") == "interrupted" for r in records)
     for _ in range(20):
         if not _group_members(proc.pid):

@@ -17,6 +17,7 @@ import pytest
 from sim import VehicleConfig
 from sim.fences import Origin
 from sim.fleet_process import FleetProcess
+from tests.processes import alive
 
 pytestmark = pytest.mark.timeout(90)
 ROOT = Path(__file__).resolve().parents[2]
@@ -42,19 +43,7 @@ async def test_a_fleet_process_serves_each_vehicle_and_returns_the_truth():
     assert t is not None and t.min_separation_m == pytest.approx(12.0, abs=0.5)
     assert set(t.breaches) == {1, 2, 3} and not any(t.breaches.values())
     assert set(t.tracks) == {1, 2, 3} and all(len(v) for v in t.tracks.values())
-    assert not _alive(pid)
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    try:
-        with open(f"/proc/{pid}/status") as f:
-            return not any(line.startswith("State:") and "Z" in line.split()[1] for line in f)
-    except OSError:
-        return False
+    assert not alive(pid)
 
 
 def test_the_fleet_process_dies_with_a_parent_killed_outright():
@@ -75,15 +64,15 @@ def test_the_fleet_process_dies_with_a_parent_killed_outright():
     try:
         line = parent.stdout.readline()  # type: ignore[union-attr]
         child = int(line.strip())
-        assert _alive(child)
+        assert alive(child)
     finally:
         parent.send_signal(signal.SIGKILL)
         parent.wait(10)
         parent.stdout.close()  # type: ignore[union-attr]
     deadline = time.monotonic() + 15
-    while _alive(child) and time.monotonic() < deadline:
+    while alive(child) and time.monotonic() < deadline:
         time.sleep(0.1)
-    alive = _alive(child)
-    if alive:
+    still = alive(child)
+    if still:
         os.kill(child, signal.SIGKILL)
-    assert not alive, "the mock fleet outlived its parent"
+    assert not still, "the mock fleet outlived its parent"
