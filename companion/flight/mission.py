@@ -234,7 +234,8 @@ class MissionRunner(PlanLoop):
         if self._on_takeoff:
             self._on_takeoff()
         await self.planner.wait_ready()
-        self._event("planner", mode=self.planner.mode, pid=self.planner.pid, fallback=self.planner.fallback_reason)
+        self._event("planner", mode=self.planner.mode, pid=self.planner.pid, fallback=self.planner.fallback_reason,
+                    warm_up_s=round(self.planner.warm_up_s, 3))
         for i, goal in enumerate(self.legs):
             self._leg = i
             self._event("leg", index=i, goal_ne=goal, alt_m=self.leg_alts_m[i])

@@ -47,6 +47,7 @@ import numpy as np
 
 from companion.geo.obstacles import ObstacleSet
 from companion.procguard import bind_to_parent, pdeathsig_safe
+from companion.planning.compiled_step import warm_up
 from companion.planning.config import PlannerConfig
 from companion.planning.planner import Bounds, Planner, Step
 from companion.world import World, WorldDelta
@@ -64,6 +65,9 @@ class _PlanState:
         self.rng = np.random.default_rng(seed)
         self._planner: Planner | None = None
         self._goal: tuple[float, float] | None = None
+        #: seconds spent compiling (or loading from numba's cache) the compiled step, before
+        #: the first step: a cold compile is seconds, and it must not fall inside the flight
+        self.warm_up_s = warm_up() if config.engine == "compiled" else 0.0
 
     def step(self, goal_ne: np.ndarray, current_ne: np.ndarray, previous_ne: np.ndarray | None) -> Step:
         """One step towards ``goal_ne`` (2,) from ``current_ne`` (2,); ``previous_ne`` (2,) or None."""
@@ -96,8 +100,9 @@ def _init_worker(obstacles: ObstacleSet | World, config: PlannerConfig, bounds: 
     _STATE = _PlanState(obstacles, config, bounds, seed)
 
 
-def _worker_pid() -> int:
-    return os.getpid()
+def _worker_ready() -> tuple[int, float]:
+    """The worker's pid and its warm-up time (the state is built by the initializer)."""
+    return os.getpid(), 0.0 if _STATE is None else _STATE.warm_up_s
 
 
 def _init_pool_worker(parent_pid: int | None = None, pdeathsig: bool = False) -> None:
@@ -106,9 +111,9 @@ def _init_pool_worker(parent_pid: int | None = None, pdeathsig: bool = False) ->
         bind_to_parent(parent_pid, pdeathsig=pdeathsig)
 
 
-def _pool_register(key: str, world: bytes, config: PlannerConfig, bounds: Bounds | None, seed: int) -> int:
-    _STATES[key] = _PlanState(pickle.loads(world), config, bounds, seed)
-    return os.getpid()
+def _pool_register(key: str, world: bytes, config: PlannerConfig, bounds: Bounds | None, seed: int) -> tuple[int, float]:
+    st = _STATES[key] = _PlanState(pickle.loads(world), config, bounds, seed)
+    return os.getpid(), st.warm_up_s
 
 
 def _pool_step(key: str, goal_ne: np.ndarray, current_ne: np.ndarray, previous_ne: np.ndarray | None) -> Step:
@@ -188,6 +193,8 @@ class PlannerWorker:
         #: that takes over from a dead process starts from the same world)
         self._mirror = World.of(obstacles)
         self.pid: int | None = None
+        #: the worker's warm-up of the compiled step, seconds (0 until ready, and in thread mode)
+        self.warm_up_s = 0.0
         #: "process" or "thread": where the steps actually run (a failed start falls back).
         self.mode = "process" if use_process else "thread"
         self.fallback_reason: str | None = None
@@ -216,18 +223,20 @@ class PlannerWorker:
             initargs = (self._mirror, *self._args[1:], os.getpid(), pdeathsig_safe())
             self._pool = concurrent.futures.ProcessPoolExecutor(
                 max_workers=1, mp_context=ctx, initializer=_init_worker, initargs=initargs)
-            self._ready = self._pool.submit(_worker_pid)  # spawns the process now
+            self._ready = self._pool.submit(_worker_ready)  # spawns the process now
         except (OSError, ValueError, NotImplementedError, ImportError) as exc:
             self._to_thread(f"cannot start a planner process ({type(exc).__name__}: {exc})")
 
-    async def wait_ready(self, timeout_s: float = 30.0) -> None:
-        """Wait until the worker process runs its initializer (no-op in thread mode)."""
+    async def wait_ready(self, timeout_s: float = 120.0) -> None:
+        """Wait until the worker process runs its initializer, which builds the planner and
+        warms the compiled step up (no-op in thread mode). The timeout allows a cold compile
+        (~10–20 s on a loaded 2-core machine; later runs load numba's cache in under 1 s)."""
         self.start()
         if self.mode == "thread" or self._ready is None:
             return
         try:
             async with asyncio.timeout(timeout_s):
-                self.pid = await asyncio.wrap_future(self._ready)
+                self.pid, self.warm_up_s = await asyncio.wrap_future(self._ready)
         except (BrokenProcessPool, OSError, TimeoutError) as exc:
             self._to_thread(f"the planner process did not start ({type(exc).__name__}: {exc})")
 

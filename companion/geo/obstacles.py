@@ -47,6 +47,16 @@ from companion.geo.polygons import _Polygons
 __all__ = ["ESCAPE_GAIN_M", "ESCAPE_TOL_M", "ObstacleSet", "_Polygons", "_point_segment_distance"]
 
 
+def _inscribed_box(ring: np.ndarray) -> np.ndarray:
+    """The axis-aligned box inside a 4-vertex ring whose edges are axis-parallel within
+    ``AXIS_RECT_TOL_M`` (the inner two of its x and of its y coordinates): an operating area
+    drawn as a box and re-projected, turned by ~1e-7 rad, keeps the exact box tests, and the
+    area only shrinks (by under a millimetre)."""
+    xs, ys = np.sort(ring[:, 0]), np.sort(ring[:, 1])
+    x0, x1, y0, y1 = xs[1], xs[2], ys[1], ys[2]
+    return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=float)
+
+
 @dataclass(frozen=True, eq=False)
 class ObstacleSet(RayQueries, ClearanceQueries):
     """Exclusion zones (inflated by ``margin_m``) and inclusion zones (shrunk by it), local frame.
@@ -92,6 +102,8 @@ class ObstacleSet(RayQueries, ClearanceQueries):
                 (circles if z.role == "exclusion" else incl_circles).append(row)
             elif z.role == "exclusion" and z.is_axis_rect:
                 rects.append(z.bbox())
+            elif z.is_axis_rect:  # an area re-projected onto another origin: its inscribed box
+                incl_rings.append(_inscribed_box(z.vertices_ne))
             else:
                 (rings if z.role == "exclusion" else incl_rings).append(z.vertices_ne)
         return cls(

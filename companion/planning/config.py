@@ -16,6 +16,8 @@ if TYPE_CHECKING:
 Profile = Literal["paper", "safe", "memory", "guided"]
 DistanceMode = Literal["ray", "exact"]
 Sensing = Literal["region", "known"]
+Engine = Literal["compiled", "numpy"]
+ENGINES: tuple[str, ...] = ("compiled", "numpy")
 PROFILES: tuple[str, ...] = ("paper", "safe", "memory", "guided")
 SENSING: tuple[str, ...] = ("region", "known")
 
@@ -59,6 +61,9 @@ class PlannerConfig:
                 (a passage narrower than 2·(margin + budget) needs the margin only), segments are
                 still checked against the margin (with the escape rule). The goal is exempt.
                 0 = off (the paper, offline); the flight sets it.
+    engine      "compiled": cABC runs as one compiled loop (planning/step_kernel.py) wherever
+                the step's world allows it, with the numpy step's results bit for bit;
+                "numpy": always the numpy step (planning/cabc.py), the reference.
     """
 
     bees: int = defaults.BEES
@@ -73,6 +78,7 @@ class PlannerConfig:
     sensing: Sensing = defaults.PLAN_SENSING
     adaptive: bool = False
     tracking_budget_m: float = 0.0
+    engine: Engine = "compiled"
 
     def __post_init__(self) -> None:
         if isinstance(self.bees, bool) or not isinstance(self.bees, int) or not 2 <= self.bees <= MAX_BEES:
@@ -108,6 +114,8 @@ class PlannerConfig:
         if isinstance(b, bool) or not (isinstance(b, (int, float)) and math.isfinite(b) and b >= 0):
             raise ConfigError(f"tracking budget must be a finite number >= 0 m, got {b!r}")
         object.__setattr__(self, "tracking_budget_m", float(b))
+        if self.engine not in ENGINES:
+            raise ConfigError(f"engine must be one of {', '.join(ENGINES)}, got {self.engine!r}")
 
     @property
     def scout_limit(self) -> int:

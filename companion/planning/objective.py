@@ -36,7 +36,9 @@ def f3_turn_angle(x: np.ndarray, current: np.ndarray, previous: np.ndarray | Non
         return np.zeros(len(x))
     v = x - current
     nv = np.hypot(v[:, 0], v[:, 1])
-    c = (v @ (u / nu)) / np.maximum(nv, 1e-12)  # a candidate on x_k gets c = 0
+    # the dot product written out: ``v @ u`` goes through BLAS, whose kernels fuse
+    # multiply-adds by row count and CPU, so Φ (and the pinned paths) differed by machine
+    c = (v[:, 0] * (u[0] / nu) + v[:, 1] * (u[1] / nu)) / np.maximum(nv, 1e-12)  # on x_k: c = 0
     return np.arccos(np.clip(c, -1.0, 1.0, out=c))
 
 

@@ -29,7 +29,7 @@ import numpy as np
 from companion.errors import ScenarioError
 from companion.geo.obstacles import ESCAPE_GAIN_M, ObstacleSet
 from companion.planning.adaptive import adapt, stalled_steps
-from companion.planning.cabc import cabc_minimise
+from companion.planning.compiled_step import minimise
 from companion.planning.config import PlannerConfig
 from companion.planning.costtogo import UNREACHED
 from companion.planning.goal_term import GoalTerm
@@ -187,7 +187,7 @@ class Planner:
             last, why = passes[-1]
             passes.append((replace(last, escape_gain_m=ESCAPE_GAIN_M), why))
         for prob, note in passes:
-            res = cabc_minimise(prob.evaluate, box[:2], box[2:], cfg.bees, cfg.iters, rng, cfg.scout_limit)
+            res = minimise(prob, box[:2], box[2:], cfg.bees, cfg.iters, rng, cfg.scout_limit, cfg.engine)
             if res.feasible_found:
                 break
         if res.feasible_found and prob.escape:
