@@ -32,6 +32,9 @@ from companion.planning.reachability import reachable
 
 Bounds = tuple[float, float, float, float]
 
+#: Most runs in one executor task (:func:`batches`): ~0.5 s of compiled `paper` runs on map #2.
+BATCH_RUNS = 16
+
 
 @dataclass(frozen=True, eq=False)
 class Scenario:
@@ -94,6 +97,21 @@ def run_job(scenario: Scenario, job: Job) -> RunResult:
                     bounds=scenario.bounds, check_reachable=False)
     return RunResult(job.row, job.run, bool(res.success), float(res.length_m), float(res.time_s),
                      int(res.steps), np.asarray(res.path, dtype=float))
+
+
+def run_batch(scenario: Scenario, jobs: Sequence[Job]) -> list[RunResult]:
+    """Execute several runs in one task (one pickled scenario, one round trip): each run of the
+    `paper` profile is a single compiled call (planning/compiled_path.py), so a task of one run
+    would spend most of its time being sent. Results are the runs' own: batching changes no
+    number."""
+    return [run_job(scenario, job) for job in jobs]
+
+
+def batches(jobs: Sequence[Job], workers: int, most: int = BATCH_RUNS) -> list[tuple[Job, ...]]:
+    """``jobs`` in consecutive batches: about four per worker (so a slow batch does not idle the
+    others), at most ``most`` runs each (so Ctrl-C and progress stay prompt)."""
+    size = max(1, min(int(most), math.ceil(len(jobs) / (4 * max(1, int(workers))))))
+    return [tuple(jobs[i:i + size]) for i in range(0, len(jobs), size)]
 
 
 def objective(target: int, avg_path_m: float) -> float:
@@ -172,10 +190,11 @@ def run_rows(
         raise ValueError("runs must be >= 1")
     jobs = make_jobs(configs, runs, seed, common_random_numbers)
     grid: list[list[RunResult | None]] = [[None] * runs for _ in configs]
-    for res in executor.imap_unordered(run_job, scenario, jobs):
-        grid[res.row][res.run] = res
-        if on_result is not None:
-            on_result(res)
+    for batch in executor.imap_unordered(run_batch, scenario, batches(jobs, getattr(executor, "workers", 1))):
+        for res in batch:
+            grid[res.row][res.run] = res
+            if on_result is not None:
+                on_result(res)
     # every (row, run) job has returned by now: no cell is None
     return [row_stats(cfg, cast("list[RunResult]", row), scenario.goal_ne) for cfg, row in zip(configs, grid)]
 

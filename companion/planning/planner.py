@@ -29,6 +29,7 @@ import numpy as np
 from companion.errors import ScenarioError
 from companion.geo.obstacles import ESCAPE_GAIN_M, ObstacleSet
 from companion.planning.adaptive import adapt, stalled_steps
+from companion.planning.compiled_path import plan_paper_path
 from companion.planning.compiled_step import minimise
 from companion.planning.config import PlannerConfig
 from companion.planning.costtogo import UNREACHED
@@ -49,7 +50,9 @@ class Step:
     no feasible candidate was found); ``phi`` is Φ at ``next_ne``. ``cost_to_go_m`` is the
     planner's own distance from the step's start to the goal (the `guided` route length over
     the obstacles known so far), NaN where that is just the straight line — progress checks
-    should prefer it: leaving a cup moves away from the goal but closer along the route."""
+    should prefer it: leaving a cup moves away from the goal but closer along the route.
+    ``time_s`` is NaN for a step taken inside a compiled whole path (its PlanResult has the
+    total)."""
 
     next_ne: np.ndarray
     reached_goal: bool
@@ -284,6 +287,15 @@ def plan_path(
     t0 = time.perf_counter()
     if check_reachable and not reachable(obstacles, start, goal, bounds):
         return PlanResult(start[None].copy(), False, 0, 0.0, time.perf_counter() - t0, "goal unreachable: no free path connects start and goal")
+    fast = plan_paper_path(obstacles, start, goal, config, rng, bounds)
+    if fast is not None:  # the same path from one compiled call (planning/compiled_path.py)
+        path_a, success, steps, nxt, reached, feasible, phi, evals, visible, _ = fast
+        stats_c = tuple(
+            Step(nxt[i].copy(), bool(reached[i]), bool(feasible[i]), float(phi[i]), int(evals[i]), int(visible[i]),
+                 float("nan"), "goal in region" if reached[i] else ("" if feasible[i] else "no feasible candidate in the region"))
+            for i in range(int(steps)))
+        why = "goal reached" if success else f"no arrival after {config.max_steps} steps (M)"
+        return PlanResult(path_a, bool(success), int(steps), path_length(path_a), time.perf_counter() - t0, why, stats_c)
     planner = Planner(goal, config, bounds)
     path = [start]
     previous = None

@@ -460,3 +460,93 @@ def run(rng, lower, upper, n, iters, limit,
         else:
             phase += 1
     return True, best_x, best_phi, best_viol, evals
+
+
+@_jit
+def paper_path(rng, rects, m, area, start, goal, has_bounds, bounds, region_m, n, iters, limit, max_steps,
+               dist_mode, w1, w2, w3):
+    """A whole path of the points-only agent (the `paper` profile, goal term f1; ``plan_path``
+    with ``Planner.step``), as one compiled loop over the steps. Returns (path (K, 2), success,
+    steps, and per step: next position (2,), reached, feasible, Φ, evaluations, visible
+    obstacles)."""
+    R = rects.shape[0]
+    path = np.empty((max_steps + 1, 2))
+    path[0, 0], path[0, 1] = start[0], start[1]
+    npath = 1
+    st_reached = np.zeros(max_steps, dtype=np.bool_)
+    st_feasible = np.zeros(max_steps, dtype=np.bool_)
+    st_phi = np.full(max_steps, np.nan)
+    st_evals = np.zeros(max_steps, dtype=np.intp)
+    st_visible = np.zeros(max_steps, dtype=np.intp)
+    st_next = np.empty((max_steps, 2))
+    vis = np.empty((R, 4))
+    cur = np.empty(2)
+    prev = np.zeros(2)
+    has_prev = False
+    box = np.empty(4)
+    lower = np.empty(2)
+    upper = np.empty(2)
+    span0 = np.zeros(4)
+    vals0 = np.zeros((2, 2))
+    centres0 = np.zeros((0, 2))
+    h = 0.5 * region_m
+    mm = m * m
+    success = False
+    steps = 0
+    for s in range(max_steps):
+        steps += 1
+        cur[0], cur[1] = path[npath - 1, 0], path[npath - 1, 1]
+        box[0], box[1], box[2], box[3] = cur[0] - h, cur[1] - h, cur[0] + h, cur[1] + h
+        if has_bounds:  # Planner.region
+            box[0], box[1] = max(box[0], bounds[0]), max(box[1], bounds[1])
+            box[2], box[3] = min(box[2], bounds[2]), min(box[3], bounds[3])
+        nv = 0
+        overlap = True
+        for k in range(R):  # ObstacleSet.visible
+            sx = max(rects[k, 0] - box[2], box[0] - rects[k, 2])
+            sy = max(rects[k, 1] - box[3], box[1] - rects[k, 3])
+            dx, dy = max(sx, 0.0), max(sy, 0.0)
+            sq = dx * dx + dy * dy
+            if (sq < mm) if m > 0 else (sq <= 0.0):
+                for j in range(4):
+                    vis[nv, j] = rects[k, j]
+                nv += 1
+                overlap = overlap and sx <= 0.0 and sy <= 0.0
+        st_visible[s] = nv
+        if box[0] <= goal[0] <= box[2] and box[1] <= goal[1] <= box[3]:
+            bad = area.shape[0] > 0 and _outside_area(goal[0], goal[1], area, m)
+            for k in range(nv):  # ObstacleSet.point_hits at the goal
+                if m > 0:
+                    if _rect_sq(goal[0], goal[1], vis, k) < mm:
+                        bad = True
+                elif vis[k, 0] < goal[0] < vis[k, 2] and vis[k, 1] < goal[1] < vis[k, 3]:
+                    bad = True
+            if not bad:
+                st_next[s, 0], st_next[s, 1] = goal[0], goal[1]
+                st_reached[s] = True
+                st_feasible[s] = True
+                st_phi[s] = 0.0
+                if not (goal[0] == cur[0] and goal[1] == cur[1]):
+                    path[npath, 0], path[npath, 1] = goal[0], goal[1]
+                    npath += 1
+                success = True
+                break
+        lower[0], lower[1] = box[0], box[1]
+        upper[0], upper[1] = box[2], box[3]
+        dist = dist_mode if (w2 != 0.0 and nv > 0) else DIST_NONE
+        lim = area.shape[0] > 0 or not overlap
+        ok, bx, bphi, bviol, evals = run(rng, lower, upper, n, iters, limit, vis[:nv], m, area, box, dist, lim, SEG_NONE,
+                                         cur, prev, has_prev, goal, w1, w2, w3, 0.0, TERM_F1, span0, vals0, centres0, 0.0, 0.0)
+        st_evals[s] = evals
+        st_next[s, 0], st_next[s, 1] = cur[0], cur[1]
+        if bviol == 0:
+            st_next[s, 0], st_next[s, 1] = bx[0], bx[1]
+            st_feasible[s] = True
+            st_phi[s] = bphi
+            if not (bx[0] == cur[0] and bx[1] == cur[1]):
+                prev[0], prev[1] = cur[0], cur[1]
+                has_prev = True
+                path[npath, 0], path[npath, 1] = bx[0], bx[1]
+                npath += 1
+    return (path[:npath].copy(), success, steps, st_next[:steps].copy(), st_reached[:steps].copy(),
+            st_feasible[:steps].copy(), st_phi[:steps].copy(), st_evals[:steps].copy(), st_visible[:steps].copy())

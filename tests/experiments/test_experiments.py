@@ -7,7 +7,6 @@ import math
 import os
 import signal
 import sys
-import threading
 
 import numpy as np
 import pytest
@@ -109,20 +108,24 @@ def test_inverse_command_writes_tables_and_heat_map(tmp_path):
         assert (tmp_path / name).read_bytes()[:8] == PNG
 
 
-def _interrupt_after(seconds: float) -> threading.Timer:
-    t = threading.Timer(seconds, lambda: os.kill(os.getpid(), signal.SIGINT))
-    t.start()
-    return t
-
-
 @pytest.mark.parametrize("kind", ["inline", "process"])
-def test_ctrl_c_mid_run_exits_130_and_writes_nothing(tmp_path, kind):
+def test_ctrl_c_mid_run_exits_130_and_writes_nothing(tmp_path, kind, monkeypatch):
+    """A real SIGINT to this process once the first batch of runs is back, while the others are
+    still pending (compiled runs are too quick for a timer to land mid-experiment)."""
+    from companion.experiments import executors
+
+    cls = executors.InlineExecutor if kind == "inline" else executors.ProcessExecutor
+    real = cls.imap_unordered
+
+    def first_then_sigint(self, fn, shared, items):
+        for i, res in enumerate(real(self, fn, shared, items)):
+            yield res
+            if i == 0:
+                os.kill(os.getpid(), signal.SIGINT)
+
+    monkeypatch.setattr(cls, "imap_unordered", first_then_sigint)
     out = tmp_path / "res"
-    timer = _interrupt_after(2.5 if kind == "process" else 0.5)
-    try:
-        rc = experiment_command("table4", None, 20, kind, workers=2, out=str(out))
-    finally:
-        timer.cancel()
+    rc = experiment_command("table4", None, 20, kind, workers=2, out=str(out))
     assert rc == 130
     assert not out.exists() or os.listdir(out) == []
 
@@ -171,3 +174,13 @@ def test_bench_rows_cover_every_executor():
     names = " ".join(k for k, _ in rows)
     assert "evaluations/s" in names and "1 process" in names and "process pool" in names
     assert all(isinstance(v, str) and v for _, v in rows)
+
+
+def test_batches_cover_every_job_once_in_order():
+    from companion.experiments.runner import BATCH_RUNS, batches, make_jobs
+
+    jobs = make_jobs([paper_config((1.0, 0.0, 0.0), 1)] * 3, 45, seed=0)
+    for workers in (1, 2, 7, 500):
+        b = batches(jobs, workers)
+        assert [j for batch in b for j in batch] == jobs
+        assert max(len(x) for x in b) <= BATCH_RUNS

@@ -136,9 +136,24 @@ def test_whole_paths_are_the_same(profile, margin, sensing, map_file):
     for engine in ("numpy", "compiled"):
         cfg = PlannerConfig(profile=profile, margin_m=margin, sensing=sensing, engine=engine, max_steps=60)
         r = plan_path(obs, fs.start_ne, fs.goal_ne, cfg, np.random.default_rng(11), fs.bounds)
-        paths.append((r.path, r.success, r.steps))
+        stats = [(s.next_ne.tolist(), s.reached_goal, s.feasible, s.phi, s.evaluations, s.visible, s.reason) for s in r.step_stats]
+        paths.append((r.path, r.success, r.steps, r.reason, stats))
     assert np.array_equal(paths[0][0], paths[1][0])
-    assert paths[0][1:] == paths[1][1:]
+    assert paths[0][1:4] == paths[1][1:4]
+    for a, b in zip(paths[0][4], paths[1][4]):  # step by step (Φ is NaN where nothing was feasible)
+        assert a[:3] == b[:3] and a[4:] == b[4:] and (a[3] == b[3] or (np.isnan(a[3]) and np.isnan(b[3])))
+
+
+def test_paper_runs_take_the_compiled_whole_path():
+    """The `paper` profile's offline runs are one compiled call (planning/compiled_path.py): its
+    steps carry no per-step wall time, the step-by-step planner's do."""
+    fs = load_fences(ROOT / "geofences" / "map1.json")
+    obs = ObstacleSet.from_fences(fs)
+    times = {}
+    for engine in ("numpy", "compiled"):
+        r = plan_path(obs, fs.start_ne, fs.goal_ne, PlannerConfig(engine=engine, max_steps=5), np.random.default_rng(0), fs.bounds)
+        times[engine] = [s.time_s for s in r.step_stats]
+    assert all(np.isnan(times["compiled"])) and not any(np.isnan(times["numpy"]))
 
 
 def test_unknown_engine_is_refused():
