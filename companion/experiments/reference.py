@@ -107,7 +107,7 @@ def _cabc(rng: np.random.Generator, lo: list[float], hi: list[float], n: int, it
     def better(pa, va, pb, vb) -> bool:
         return va < vb or (va == vb and va == 0 and pa < pb)
 
-    best = [None, math.inf, math.inf]
+    best: list = [None, math.inf, math.inf]  # x, Φ, violations
 
     def remember() -> None:
         vmin = min(viol)
