@@ -3,8 +3,8 @@
 :func:`minimise` is :func:`~.cabc.cabc_minimise` for one :class:`~.objective.StepProblem`:
 the compiled run (planning/step_kernel.py) where the problem fits the kernel — axis-aligned
 rectangles, an operating area of axis-aligned boxes, the `paper`/`safe`/`memory`/`guided`
-goal terms and validity rules — and the numpy run otherwise (polygons, circles, the escape
-rule, the tracking budget, a goal term without a lattice). Both give the same result for the
+goal terms and validity rules, the flight's tracking budget — and the numpy run otherwise
+(polygons, circles, the escape rule, a goal term without a lattice). Both give the same result for the
 same generator state; the compiled one in a few hundred microseconds instead of milliseconds.
 """
 
@@ -29,7 +29,10 @@ def kernel_args(problem: StepProblem) -> tuple | None:
     """The compiled objective's arguments for ``problem`` (after the generator and the box
     arguments of :func:`step_kernel.run`), or None where only the numpy step applies."""
     obs = problem.obstacles
-    if obs.polys.count or len(obs.circles) or len(obs.incl_circles) or problem.end_obstacles is not None:
+    if obs.polys.count or len(obs.circles) or len(obs.incl_circles):
+        return None
+    e = problem.end_obstacles
+    if e is not None and (e.polys.count or len(e.circles) or e.incl_polys is not obs.incl_polys or len(e.incl_circles)):
         return None
     P = obs.incl_polys
     if P.count and not bool(P.is_box.all()):
@@ -68,10 +71,17 @@ def kernel_args(problem: StepProblem) -> tuple | None:
             return None
     prev = problem.previous
     area = np.ascontiguousarray(P.bbox[P.is_box], dtype=float).reshape(-1, 4) if P.count else _NONE4
+    # the tracking budget (StepProblem._budget_violations): the end point against the zones
+    # inflated by margin + budget, with the area's edges for the clearance to its border
+    brects, bneed, breach, edges = _NONE4, 0.0, 0.0, _NONE4
+    if e is not None:
+        brects, bneed, breach = np.ascontiguousarray(e.rects, dtype=float), float(e.margin_m), float(e.margin_m - obs.margin_m)
+        if P.count:
+            edges = np.ascontiguousarray(np.hstack([P.a, P.b]), dtype=float)
     return (obs.rects, float(obs.margin_m), area, box, dist, lim, seg,
             np.ascontiguousarray(problem.current, dtype=float), np.zeros(2) if prev is None else np.ascontiguousarray(prev, dtype=float),
             prev is not None, np.ascontiguousarray(problem.goal, dtype=float), float(w1), float(w2), float(w3),
-            float(problem.step_weight), kind, span, vals, centres, float(half), float(vw))
+            float(problem.step_weight), kind, span, vals, centres, float(half), float(vw), brects, bneed, breach, edges)
 
 
 def minimise(problem: StepProblem, lower: np.ndarray, upper: np.ndarray, n: int, iters: int,

@@ -10,7 +10,7 @@ bit for bit (tests/planning/test_compiled.py holds them equal). Local frame, met
 axis-aligned boxes (A, 4), shrunk by the margin (``ObstacleSet.outside_area``'s box branch).
 
 What the numpy step needs and this kernel does not take (polygons, circles, a round or slanted
-area, the escape rule, the tracking budget) is decided by :mod:`.compiled_step`, which then
+area, the escape rule) is decided by :mod:`.compiled_step`, which then
 runs the numpy step instead. A ``False`` status from :func:`run` means the objective asked for
 the numpy step; the caller restores the generator's state and runs numpy.
 
@@ -165,9 +165,47 @@ def _rect_pair_hit(ax: float, ay: float, bx: float, by: float, r: np.ndarray, k:
 
 
 @_jit
+def _clearance(px: float, py: float, rects: np.ndarray, edges: np.ndarray) -> float:
+    """``ObstacleSet.clearance`` of one point: signed distance to the nearest raw rectangle and
+    to the border of the area (``edges`` (4·A, 4) ``[ax, ay, bx, by]``, four per box)."""
+    c = np.inf
+    for q in range(edges.shape[0] // 4):  # area_clearance: +inside, −outside, per polygon
+        d = np.inf
+        crossings = 0
+        for e in range(4 * q, 4 * q + 4):
+            ax, ay, bx, by = edges[e, 0], edges[e, 1], edges[e, 2], edges[e, 3]
+            d = min(d, _point_segment_dist(px, py, ax, ay, bx, by))
+            if (ay > py) != (by > py) and px < ax + (py - ay) * (bx - ax) / (by - ay):
+                crossings += 1
+        c = min(c, d if (crossings % 2 == 1 and d > 1e-12) else -d)
+    for k in range(rects.shape[0]):
+        ex = max(rects[k, 0] - px, px - rects[k, 2])
+        ey = max(rects[k, 1] - py, py - rects[k, 3])
+        c = min(c, math.hypot(max(ex, 0.0), max(ey, 0.0)) + min(max(ex, ey), 0.0))
+    return c
+
+
+@_jit
+def _clear_by(px: float, py: float, rects: np.ndarray, edges: np.ndarray, need: float, reach: float) -> bool:
+    """``ObstacleSet.clear_by`` of one point (the tracking-budget test of a target)."""
+    c = _clearance(px, py, rects, edges)
+    if c >= need:
+        return True
+    if not (c >= need - reach) or not reach > 0:
+        return False
+    h = 1e-4
+    gx = (_clearance(px + h, py + 0.0, rects, edges) - _clearance(px - h, py - 0.0, rects, edges)) / (2 * h)
+    gy = (_clearance(px + 0.0, py + h, rects, edges) - _clearance(px - 0.0, py - h, rects, edges)) / (2 * h)
+    ng = math.hypot(gx, gy)
+    if ng < 1e-3:  # a crest between zones: no direction gains clearance
+        return True
+    return _clearance(px + reach * (gx / ng), py + reach * (gy / ng), rects, edges) < need
+
+
+@_jit
 def evaluate(x, n, rects, m, area, box, dist_mode, ray_lim, seg_mode, current, prev, has_prev,
              goal, w1, w2, w3, step_weight, term_kind, grid_span, grid_vals, centres, half, visit_w,
-             phi_out, viol_out) -> bool:
+             brects, bneed, breach, edges, phi_out, viol_out) -> bool:
     """Φ and the constraint count of candidates x[:n] into phi_out/viol_out (eqs. 1–6, as
     ``StepProblem.evaluate``); False when the goal term's lattice has no finite value at a
     feasible candidate (the numpy step then takes over: it asks the visibility graph)."""
@@ -245,6 +283,8 @@ def evaluate(x, n, rects, m, area, box, dist_mode, ray_lim, seg_mode, current, p
                 blocked = True
             if blocked:
                 viol += 1
+        if breach > 0 and not _clear_by(px, py, brects, edges, bneed, breach):  # the tracking budget
+            viol += 1
         g = math.hypot(px - goal[0], py - goal[1])
         if term_kind != TERM_F1 and viol == 0:
             if term_kind == TERM_GRID:
@@ -309,7 +349,8 @@ def _fitness_sum(phi, viol, n):
 @_jit
 def run(rng, lower, upper, n, iters, limit,
         rects, m, area, box, dist_mode, ray_lim, seg_mode, current, prev, has_prev,
-        goal, w1, w2, w3, step_weight, term_kind, grid_span, grid_vals, centres, half, visit_w):
+        goal, w1, w2, w3, step_weight, term_kind, grid_span, grid_vals, centres, half, visit_w,
+        brects, bneed, breach, edges):
     """One cABC run (eqs. 7–10, Deb's rules). Returns (ok, best_x (2,), best_phi, best_viol,
     evaluations).
 
@@ -392,7 +433,8 @@ def run(rng, lower, upper, n, iters, limit,
                 v[q, j] = min(max(xij + f * (xij - x[k, j]), lower[j]), upper[j])
         if cnt:
             if not evaluate(v, cnt, rects, m, area, box, dist_mode, ray_lim, seg_mode, current, prev, has_prev, goal,
-                            w1, w2, w3, step_weight, term_kind, grid_span, grid_vals, centres, half, visit_w, phi_v, viol_v):
+                            w1, w2, w3, step_weight, term_kind, grid_span, grid_vals, centres, half, visit_w,
+                            brects, bneed, breach, edges, phi_v, viol_v):
                 return False, best_x, 0.0, 0, 0
             evals += cnt
         # ---- selection
@@ -489,6 +531,7 @@ def paper_path(rng, rects, m, area, start, goal, has_bounds, bounds, region_m, n
     span0 = np.zeros(4)
     vals0 = np.zeros((2, 2))
     centres0 = np.zeros((0, 2))
+    edges0 = np.zeros((0, 4))
     h = 0.5 * region_m
     mm = m * m
     success = False
@@ -536,7 +579,8 @@ def paper_path(rng, rects, m, area, start, goal, has_bounds, bounds, region_m, n
         dist = dist_mode if (w2 != 0.0 and nv > 0) else DIST_NONE
         lim = area.shape[0] > 0 or not overlap
         ok, bx, bphi, bviol, evals = run(rng, lower, upper, n, iters, limit, vis[:nv], m, area, box, dist, lim, SEG_NONE,
-                                         cur, prev, has_prev, goal, w1, w2, w3, 0.0, TERM_F1, span0, vals0, centres0, 0.0, 0.0)
+                                         cur, prev, has_prev, goal, w1, w2, w3, 0.0, TERM_F1, span0, vals0, centres0, 0.0, 0.0,
+                                         vis[:0], 0.0, 0.0, edges0)
         st_evals[s] = evals
         st_next[s, 0], st_next[s, 1] = cur[0], cur[1]
         if bviol == 0:

@@ -59,9 +59,10 @@ rect = st.tuples(st.floats(-20, 20), st.floats(-20, 20), st.floats(0.2, 12), st.
     distance=st.sampled_from(["ray", "exact"]),
     mode=st.sampled_from(["points", "crossings", "blocked", "visits"]),
     area=st.booleans(),
+    budget=st.sampled_from([0.0, 0.0, 0.5, 2.0]),
     seed=st.integers(0, 2**32 - 1),
 )
-def test_compiled_equals_numpy(rects, margin, current, step, weights, distance, mode, area, seed):
+def test_compiled_equals_numpy(rects, margin, current, step, weights, distance, mode, area, budget, seed):
     obs = ObstacleSet.from_rects(np.array(rects).reshape(-1, 4), margin)
     if area:  # an operating area (the map bounds as an axis-aligned inclusion box)
         from companion.geo.polygons import _Polygons
@@ -80,8 +81,9 @@ def test_compiled_equals_numpy(rects, margin, current, step, weights, distance, 
         term = VisitMemory(np.array([25.0, 25.0]), 10.0)
         for c in np.random.default_rng(seed % 1000).uniform(-15, 15, (4, 2)):
             term.visit(c)
+    ends = replace(obs, margin_m=margin + budget).visible(box) if budget else None  # the tracking budget
     problem = StepProblem(cur, prev, np.array([25.0, 25.0]), box, vis, weights, distance, checker=checker,
-                          goal_term=term, step_weight=0.9 if mode == "visits" else 0.0)
+                          goal_term=term, step_weight=0.9 if mode == "visits" else 0.0, end_obstacles=ends)
     assert kernel_args(problem) is not None
     _same(*_both(problem, seed))
 
@@ -109,32 +111,33 @@ def test_guided_lattice_and_its_gaps():
 
 
 def test_numpy_only_worlds_fall_back():
-    """Polygons, circles, the escape rule and the tracking budget are numpy's: same results."""
+    """Polygons, circles and the escape rule are numpy's: same results."""
     circles = ObstacleSet(rects=np.array([[0.0, 0.0, 2.0, 2.0]]), circles=np.array([[5.0, 5.0, 1.5]]), margin_m=0.5)
     box = np.array([-3.0, -3.0, 7.0, 7.0])
     problem = StepProblem(np.array([2.0, 4.0]), None, np.array([9.0, 9.0]), box, circles.visible(box), (1.0, 0.2, 0.0))
     assert kernel_args(problem) is None
     _same(*_both(problem, 3))
     rects = ObstacleSet.from_rects([[0.0, 0.0, 2.0, 2.0]], 1.0)
-    budget = StepProblem(np.array([2.0, 4.0]), None, np.array([9.0, 9.0]), box, rects, (1.0, 0.2, 0.0),
-                         checker=ValidityChecker(rects, True), end_obstacles=replace(rects, margin_m=1.5))
-    assert kernel_args(budget) is None
-    escape = replace(budget, end_obstacles=None, checker=ValidityChecker(rects, True, escape=True))
+    escape = StepProblem(np.array([2.0, 4.0]), None, np.array([9.0, 9.0]), box, rects, (1.0, 0.2, 0.0),
+                         checker=ValidityChecker(rects, True, escape=True))
     assert kernel_args(escape) is None
+    _same(*_both(escape, 4))
 
 
-@pytest.mark.parametrize("profile,margin,sensing", [
-    ("paper", 0.0, "region"), ("safe", 2.0, "region"), ("memory", 2.0, "region"), ("guided", 2.0, "known"),
+@pytest.mark.parametrize("profile,margin,sensing,budget", [
+    ("paper", 0.0, "region", 0.0), ("safe", 2.0, "region", 0.0), ("memory", 2.0, "region", 0.0),
+    ("guided", 2.0, "known", 0.0), ("guided", 2.0, "known", 0.5),  # the last: a flight's planner
 ])
 @pytest.mark.parametrize("map_file", ["map1.json", "map2.geojson"])
-def test_whole_paths_are_the_same(profile, margin, sensing, map_file):
+def test_whole_paths_are_the_same(profile, margin, sensing, budget, map_file):
     """plan_path with either engine: the same path, bit for bit (map2.geojson: an operating area
     re-projected from WGS84, on the exact box path by its inscribed box)."""
     fs = load_fences(ROOT / "geofences" / map_file)
     obs = ObstacleSet.from_fences(fs, margin_m=margin)
     paths = []
     for engine in ("numpy", "compiled"):
-        cfg = PlannerConfig(profile=profile, margin_m=margin, sensing=sensing, engine=engine, max_steps=60)
+        cfg = PlannerConfig(profile=profile, margin_m=margin, sensing=sensing, engine=engine, max_steps=60,
+                            tracking_budget_m=budget)
         r = plan_path(obs, fs.start_ne, fs.goal_ne, cfg, np.random.default_rng(11), fs.bounds)
         stats = [(s.next_ne.tolist(), s.reached_goal, s.feasible, s.phi, s.evaluations, s.visible, s.reason) for s in r.step_stats]
         paths.append((r.path, r.success, r.steps, r.reason, stats))
