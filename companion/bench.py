@@ -43,17 +43,20 @@ def visible_rects(count: int, box: np.ndarray, rng: np.random.Generator) -> np.n
     return np.hstack([lo, np.minimum(lo + size, box[2:])])
 
 
-def bench_step(bees: int, rects: int, iters: int = 8, reps: int = 300, seed: int = 0) -> tuple[float, float]:
+def bench_step(bees: int, rects: int, iters: int = 8, reps: int = 300, seed: int = 0, profile: str = "paper",
+               engine: str = "compiled", sensing: str = "region", margin_m: float = 0.0,
+               budget_m: float = 0.0) -> tuple[float, float]:
     """p50, p99 in μs of :meth:`Planner.step` with ``rects`` visible rectangles."""
     from companion.geo.obstacles import ObstacleSet
     from companion.planning.config import PlannerConfig
     from companion.planning.planner import Planner
 
     rng = np.random.default_rng(seed)
-    cfg = PlannerConfig(bees=bees, iters=iters, region_m=10.0, weights=(1.0, 0.2, 0.03))
+    cfg = PlannerConfig(bees=bees, iters=iters, region_m=10.0, weights=(1.0, 0.2, 0.03), profile=profile,
+                        engine=engine, sensing=sensing, margin_m=margin_m, tracking_budget_m=budget_m)  # type: ignore[arg-type]
     cur = np.array([50.0, 50.0])
     box = np.array([45.0, 45.0, 55.0, 55.0])
-    obs = ObstacleSet.from_rects(visible_rects(rects, box, rng))
+    obs = ObstacleSet.from_rects(visible_rects(rects, box, rng), margin_m)
     assert obs.visible(box).count == rects
     planner = Planner(np.array([95.0, 90.0]), cfg, (0.0, 0.0, 100.0, 100.0))
     prev = np.array([46.0, 47.0])
@@ -65,6 +68,64 @@ def bench_step(bees: int, rects: int, iters: int = 8, reps: int = 300, seed: int
         planner.step(obs, cur, prev, rng)
         t[k] = time.perf_counter() - t0
     return float(np.percentile(t, 50) * 1e6), float(np.percentile(t, 99) * 1e6)
+
+
+def bench_flight_steps(map_name: str, engine: str, seeds: int = 5) -> tuple[float, float]:
+    """p50, p99 in μs of the steps of a flight's planner (`guided`, every fence known, 2 m margin,
+    0.5 m tracking budget: companion/app/configs.py) planning a paper map offline, step by step."""
+    from companion.geo.formats import load_fences
+    from companion.geo.obstacles import ObstacleSet
+    from companion.planning.config import PlannerConfig
+    from companion.planning.planner import plan_path
+
+    fs = load_fences(ROOT / "geofences" / map_name)
+    obs = ObstacleSet.from_fences(fs, margin_m=2.0)
+    cfg = PlannerConfig(profile="guided", sensing="known", margin_m=2.0, tracking_budget_m=0.5, engine=engine)  # type: ignore[arg-type]
+    t = [s.time_s for k in range(seeds)
+         for s in plan_path(obs, fs.start_ne, fs.goal_ne, cfg, np.random.default_rng(k), fs.bounds).step_stats]
+    return float(np.percentile(t, 50) * 1e6), float(np.percentile(t, 99) * 1e6)
+
+
+def bench_reference_step(bees: int, rects: int, iters: int = 8, reps: int = 50, seed: int = 0) -> tuple[float, float]:
+    """p50, p99 in μs of the plain-Python reference step (companion/experiments/reference.py)
+    on the same region as :func:`bench_step`'s `paper` step."""
+    from companion.experiments.reference import reference_step
+    from companion.planning.config import PlannerConfig
+
+    rng = np.random.default_rng(seed)
+    cfg = PlannerConfig(bees=bees, iters=iters, region_m=10.0, weights=(1.0, 0.2, 0.03))
+    box = np.array([45.0, 45.0, 55.0, 55.0])
+    vis = [tuple(float(v) for v in r) for r in visible_rects(rects, box, rng)]
+    t = np.empty(reps)
+    for k in range(reps):
+        t0 = time.perf_counter()
+        reference_step(vis, box.tolist(), (50.0, 50.0), (46.0, 47.0), (95.0, 90.0), cfg, rng)  # type: ignore[arg-type]
+        t[k] = time.perf_counter() - t0
+    return float(np.percentile(t, 50) * 1e6), float(np.percentile(t, 99) * 1e6)
+
+
+def compile_cost() -> dict:
+    """Seconds to compile the step kernel cold (a fresh, empty numba cache in a subprocess) and
+    to load it from the cache (a second subprocess), for the flight's warm-up and for an
+    offline `paper` path."""
+    import subprocess
+    import sys
+    import tempfile
+
+    code = ("import time, numpy as np; t=time.perf_counter();"
+            "from companion.planning.compiled_step import warm_up; w=warm_up();"
+            "from companion.geo.obstacles import ObstacleSet; from companion.planning.config import PlannerConfig;"
+            "from companion.planning.planner import plan_path; t1=time.perf_counter();"
+            "plan_path(ObstacleSet.from_rects([[1,1,2,2]]), (0,0), (9,9), PlannerConfig(max_steps=3), np.random.default_rng(0));"
+            "print(w, time.perf_counter()-t1)")
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        env = dict(os.environ, NUMBA_CACHE_DIR=tmp)
+        for what in ("cold", "cached"):
+            r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600, check=True)
+            step_s, path_s = (float(v) for v in r.stdout.split())
+            out[what] = {"flight_step_s": step_s, "paper_path_s": path_s}
+    return out
 
 
 def bench_path(map_name: str, weights: tuple[float, float, float] = (1.0, 0.2, 0.03), profile: Profile = "paper",
@@ -109,7 +170,29 @@ def run_bench(what: str = "all", quick: bool = False, profile: str | None = None
     con.print(f"machine: {_machine()}")
     reps = 100 if quick else 400
     if what in ("all", "step"):
-        t = Table(title="one planning step, I = 8, region 10 m (μs)")
+        from companion.planning.compiled_step import warm_up
+
+        warm_up()  # the kernel's cache load (~0.5 s) is the first use's, measured below, not a step's
+        t = Table(title="one planning step per profile, N = 40, I = 8, 20 rectangles in view, region 10 m (μs): "
+                        "the compiled step beside the numpy step (the previous version) in the same run")
+        for c in ("profile", "compiled p50", "p99", "numpy p50", "p99", "numpy / compiled"):
+            t.add_column(c, justify="right")
+        cases = [("paper", "paper", {}), ("safe", "safe", {}), ("memory", "memory", {}),
+                 ("guided (known)", "guided", {"sensing": "known"})]
+        for label, prof, kw in cases:
+            c50, c99 = bench_step(40, 20, reps=reps, profile=prof, **kw)  # type: ignore[arg-type]
+            n50, n99 = bench_step(40, 20, reps=reps // 2, profile=prof, engine="numpy", **kw)  # type: ignore[arg-type]
+            t.add_row(label, f"{c50:.0f}", f"{c99:.0f}", f"{n50:.0f}", f"{n99:.0f}", f"{n50 / c50:.1f}×")
+        r50, r99 = bench_reference_step(40, 20, reps=20 if quick else 60)
+        c50, _ = bench_step(40, 20, reps=reps)
+        t.add_row("paper, plain-Python reference loop", "", "", f"{r50:.0f}", f"{r99:.0f}", f"{r50 / c50:.1f}× (vs compiled)")
+        for m in ("map1.json", "map2.json"):
+            c50, c99 = bench_flight_steps(m, "compiled", 2 if quick else 5)
+            n50, n99 = bench_flight_steps(m, "numpy", 2 if quick else 5)
+            t.add_row(f"flight planner on {m} (guided, known, 2 m margin, 0.5 m budget)", f"{c50:.0f}", f"{c99:.0f}",
+                      f"{n50:.0f}", f"{n99:.0f}", f"{n50 / c50:.1f}×")
+        con.print(t)
+        t = Table(title="one compiled `paper` step by N and rectangles in view, I = 8 (μs)")
         t.add_column("N")
         for r in (5, 20, 50):
             t.add_column(f"{r} rects p50", justify="right")
@@ -121,13 +204,20 @@ def run_bench(what: str = "all", quick: bool = False, profile: str | None = None
                 row += [f"{p50:.0f}", f"{p99:.0f}"]
             t.add_row(*row)
         con.print(t)
+        cc = compile_cost()
+        t = Table(title="first use of the compiled step (subprocesses; numba cache empty, then filled)")
+        for c in ("", "flight warm-up (s)", "first offline `paper` path (s)"):
+            t.add_column(c, justify="right")
+        for k in ("cold", "cached"):
+            t.add_row(k, f"{cc[k]['flight_step_s']:.2f}", f"{cc[k]['paper_path_s']:.2f}")
+        con.print(t)
     if what in ("all", "path"):
         t = Table(title="one whole path, N = 40, I = 8, M = 200 (20 seeds)")
         for c in ("map", "weights", "profile", "p50 ms (all)", "p50 ms (arrivals)", "arrived"):
             t.add_column(c)
         for m in ("map1.json", "map2.json"):
             for prof in ("paper", "safe"):
-                res = bench_path(m, profile=prof, runs=5 if quick else 20)
+                res = bench_path(m, profile=prof, runs=5 if quick else 20)  # type: ignore[arg-type]
                 t.add_row(m, "1.0,0.2,0.03", prof, f"{res['p50_ms']:.1f}", f"{res['p50_success_ms']:.1f}",
                           f"{res['success']}/{res['runs']}")
         con.print(t)

@@ -48,6 +48,42 @@ def _planner_evaluations_per_s(sc: Scenario, weights, runs: int) -> float:
     return evals / t
 
 
+def _table_vs_reference(quick: bool) -> list[tuple[str, str]]:
+    """Every run of Table 4 (or of its first two rows, ``quick``) three ways in this process, one
+    after the other: compiled (what `beeline experiment` runs), the numpy step (the previous
+    version) and the plain-Python reference loop (companion/experiments/reference.py: the same
+    runs, the same paths) — runs/s and the ratios."""
+    from dataclasses import replace
+
+    from companion.experiments.executors import InlineExecutor
+    from companion.experiments.reference import reference_path
+    from companion.experiments.runner import make_jobs
+
+    exp = TABLES["table4"]
+    sc = Scenario.load(MAPS[exp.map_name])
+    rows = exp.rows[:2] if quick else exp.rows
+    runs = 4 if quick else exp.runs
+    configs = [paper_config(r.weights, r.iters) for r in rows]
+    n = len(configs) * runs
+    rate = {}
+    for engine in ("compiled", "numpy"):
+        t0 = time.perf_counter()
+        run_rows(sc, [replace(c, engine=engine) for c in configs], runs, InlineExecutor(), seed=0)
+        rate[engine] = n / (time.perf_counter() - t0)
+    rects = [tuple(float(v) for v in r) for r in sc.obstacles.rects]
+    t0 = time.perf_counter()
+    for job in make_jobs(configs, runs, 0):
+        rng = np.random.default_rng(np.random.SeedSequence(job.seed, spawn_key=job.key))
+        reference_path(rects, sc.bounds, sc.start_ne, sc.goal_ne, job.config, rng)  # type: ignore[arg-type]
+    rate["reference"] = n / (time.perf_counter() - t0)
+    what = f"table4{' (2 rows)' if quick else ''}, {n} runs, 1 process"
+    return [
+        (f"{what}: compiled (beeline experiment)", f"{rate['compiled']:.1f} runs/s"),
+        (f"{what}: numpy step (previous version)", f"{rate['numpy']:.1f} runs/s — compiled is {rate['compiled'] / rate['numpy']:.1f}×"),
+        (f"{what}: plain-Python reference loop", f"{rate['reference']:.1f} runs/s — compiled is {rate['compiled'] / rate['reference']:.1f}×"),
+    ]
+
+
 def bench_experiments(quick: bool = False) -> list[tuple[str, str]]:
     """(what, measurement) rows: evaluations/s, then one experiment row on each executor."""
     exp = TABLES[BENCH_TABLE]
@@ -58,6 +94,7 @@ def bench_experiments(quick: bool = False) -> list[tuple[str, str]]:
         ("candidate evaluations/s, Φ + constraints (N=40, map1)", f"{_evaluations_per_s(sc, row.weights, 0.3 if quick else 1.0):,.0f}"),
         ("candidate evaluations/s, whole planner runs (one core)", f"{_planner_evaluations_per_s(sc, row.weights, 3 if quick else 10):,.0f}"),
     ]
+    out += _table_vs_reference(quick)
     runs = 6 if quick else exp.runs
     cfg = paper_config(row.weights, row.iters)
     cores = os.cpu_count() or 1

@@ -164,6 +164,17 @@ def _cabc(rng: np.random.Generator, lo: list[float], hi: list[float], n: int, it
     return best
 
 
+def reference_step(vis: list[Rect], box: list[float], cur: tuple[float, float], prev: tuple[float, float] | None,
+                   goal: tuple[float, float], config: PlannerConfig, rng: np.random.Generator):
+    """One region's cABC run over the rectangles ``vis`` in view: (best x, Φ, violations)."""
+    w = config.weights
+
+    def ev(px: float, py: float) -> tuple[float, int]:
+        return _phi(px, py, vis, cur, prev, goal, w)
+
+    return _cabc(rng, box[:2], box[2:], config.bees, config.iters, config.scout_limit, ev)
+
+
 def reference_path(rects: list[Rect], bounds: Rect | None, start, goal, config: PlannerConfig,
                    rng: np.random.Generator) -> tuple[list[tuple[float, float]], bool, int]:
     """One run of the points-only agent: (path, success, steps)."""
@@ -173,7 +184,6 @@ def reference_path(rects: list[Rect], bounds: Rect | None, start, goal, config: 
     g = (float(goal[0]), float(goal[1]))
     path = [(float(start[0]), float(start[1]))]
     prev = None
-    w = config.weights
     for step in range(1, config.max_steps + 1):
         cur = path[-1]
         box = [cur[0] - h, cur[1] - h, cur[0] + h, cur[1] + h]
@@ -186,10 +196,7 @@ def reference_path(rects: list[Rect], bounds: Rect | None, start, goal, config: 
                 path.append(g)
             return path, True, step
 
-        def ev(px: float, py: float, vis=vis, cur=cur, prev=prev) -> tuple[float, int]:
-            return _phi(px, py, vis, cur, prev, g, w)
-
-        bx, _, bv = _cabc(rng, box[:2], box[2:], config.bees, config.iters, config.scout_limit, ev)
+        bx, _, bv = reference_step(vis, box, cur, prev, g, config, rng)
         if bv == 0 and tuple(bx) != cur:
             prev = cur
             path.append((bx[0], bx[1]))
