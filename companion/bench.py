@@ -86,6 +86,32 @@ def bench_flight_steps(map_name: str, engine: str, seeds: int = 5) -> tuple[floa
     return float(np.percentile(t, 50) * 1e6), float(np.percentile(t, 99) * 1e6)
 
 
+def bench_flights(quick: bool = False, rate_hz: float = 20.0) -> list[tuple[str, ...]]:
+    """`beeline demo --rate 20` on the paper maps for both dialects, with the compiled and the
+    numpy planner: the setpoint stream's jitter and the planning times, from the flight summary."""
+    import asyncio
+    import tempfile
+    from dataclasses import replace
+
+    from companion.app.configs import flight_planner_config, mission_config
+    from companion.app.demo import run_demo
+
+    rows: list[tuple[str, ...]] = []
+    maps = ("map1.json",) if quick else ("map1.json", "map2.json")
+    dialects = ("ardupilot",) if quick else ("ardupilot", "px4")
+    with tempfile.TemporaryDirectory() as tmp:
+        for m in maps:
+            for d in dialects:
+                for engine in ("compiled", "numpy"):
+                    cfg = mission_config(rate_hz=rate_hz, time_scale=10.0, planner=replace(flight_planner_config(), engine=engine))
+                    res = asyncio.run(run_demo(ROOT / "geofences" / m, d, 10.0, out=Path(tmp) / "t.png", mission_cfg=cfg))
+                    sm = res.flight.summary()
+                    rows.append((m, d, engine, str(res.exit_code), f"{sm.get('setpoint_rate_vehicle_hz', sm['setpoint_rate_hz'])}",
+                                 f"{sm['setpoint_interval_p50_ms']}", f"{sm['setpoint_interval_p99_ms']}",
+                                 f"{sm['max_setpoint_gap_ms']}", f"{sm['plan_p50_ms']}", f"{sm['plan_p99_ms']}", str(res.breaches)))
+    return rows
+
+
 def bench_reference_step(bees: int, rects: int, iters: int = 8, reps: int = 50, seed: int = 0) -> tuple[float, float]:
     """p50, p99 in μs of the plain-Python reference step (companion/experiments/reference.py)
     on the same region as :func:`bench_step`'s `paper` step."""
@@ -159,10 +185,10 @@ def run_bench(what: str = "all", quick: bool = False, profile: str | None = None
     from rich.console import Console
     from rich.table import Table
 
-    if what not in ("all", "step", "path", "experiments", "suite"):
+    if what not in ("all", "step", "path", "experiments", "suite", "flight"):
         import sys
 
-        print(f"error: unknown bench section {what!r} (all, step, path, experiments, suite, soak, fuzz)", file=sys.stderr)
+        print(f"error: unknown bench section {what!r} (all, step, path, experiments, suite, flight, soak, fuzz)", file=sys.stderr)
         return 2
     con = Console()
     if not con.is_terminal:  # piped into a file: do not squeeze the tables into 80 columns
@@ -210,6 +236,15 @@ def run_bench(what: str = "all", quick: bool = False, profile: str | None = None
             t.add_column(c, justify="right")
         for k in ("cold", "cached"):
             t.add_row(k, f"{cc[k]['flight_step_s']:.2f}", f"{cc[k]['paper_path_s']:.2f}")
+        con.print(t)
+    if what == "flight":
+        t = Table(title="loopback flights at --rate 20 (speedup 10: 200 setpoints/s of wall time), the compiled "
+                        "planner beside the numpy one; intervals and gaps are wall ms")
+        for c in ("map", "dialect", "planner", "exit", "vehicle rate Hz", "interval p50", "p99", "max gap",
+                  "plan p50 ms", "p99", "breaches"):
+            t.add_column(c, justify="right")
+        for row in bench_flights(quick):
+            t.add_row(*row)
         con.print(t)
     if what in ("all", "path"):
         t = Table(title="one whole path, N = 40, I = 8, M = 200 (20 seeds)")

@@ -52,6 +52,7 @@ def demo(
     gps_glitch: o.GpsGlitch = None,
     then: o.DemoThen = defaults.THEN,
     sensing: o.DemoSensing = None,
+    rate: o.DemoRate = None,
 ) -> int:
     """Start the mock vehicle and the companion on loopback, fly a map, land, print a summary and what the
     companion did about the injected faults. A map's 'unmapped' obstacles are the vehicle's alone: it senses
@@ -83,6 +84,12 @@ def demo(
         fleet = is_fleet_map(map)
         if fleet and sensing == "sensors":
             raise BeelineError(f"--map {map}: a fleet map flies its known zones only (--sensing sensors is for one vehicle)")
+        if fleet and rate is not None:
+            raise BeelineError(f"--rate applies to a one-vehicle map; {map} is a fleet (its streams run at {defaults.RATE_HZ:g} Hz)")
+        from companion.flight.demo import parse_finite
+        from companion.flight.fly_input import RATE_RANGE_HZ, check_range
+
+        rate_hz = defaults.RATE_HZ if rate is None else check_range(parse_finite(rate, "--rate"), "--rate", *RATE_RANGE_HZ, unit="Hz")
     except BeelineError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -93,7 +100,7 @@ def demo(
 
         return demo_fleet(map, dialect, sp, out, log, sd, alt_m, then, faults, quiet)
     try:
-        mcfg = mission_config(alt_m=alt_m, seed=sd, status=not quiet, time_scale=sp, then=then,
+        mcfg = mission_config(alt_m=alt_m, seed=sd, status=not quiet, time_scale=sp, then=then, rate_hz=rate_hz,
                               planner=flight_planner_config(sensing=planner_sensing), **sensing_fields)
         res = asyncio.run(run_demo(map, dialect, sp, out, log, status=not quiet, seed=sd, alt_m=alt_m,
                                    mission_cfg=mcfg, vehicle_overrides=faults.vehicle_overrides()))

@@ -145,6 +145,8 @@ DemoOut = Annotated[Optional[str], typer.Option(
     help="Picture of the flown track (default beeline-demo-MAP-DIALECT.png).")]
 DemoLog = Annotated[Optional[str], typer.Option(help="Flight log, JSON lines.")]
 DemoSeed = Annotated[str, typer.Option(metavar="N", help="Planner seed (integer >= 0).")]
+DemoRate = Annotated[Optional[str], typer.Option(
+    metavar="HZ", help="Setpoint stream rate, Hz (2..50; default 10; one-vehicle maps).")]
 DemoAlt = Annotated[str, typer.Option(metavar="M", help="Flight altitude, metres.")]
 Loss = Annotated[Optional[str], typer.Option(
     metavar="P", help="Mock vehicle: drop each datagram (both ways) with probability P (0..1).")]
@@ -177,7 +179,7 @@ ExperimentOut = Annotated[str, typer.Option(help="Output folder for Markdown, CS
 Quick = Annotated[bool, typer.Option(help="A small version (few runs) for a smoke test.")]
 
 # ---------------------------------------------------------------- bench (numbers as text, checked by the command)
-BenchWhat = Annotated[str, typer.Argument(help="all, step, path, experiments, suite, sensed, soak, fuzz, fleet or fleet-scale.")]
+BenchWhat = Annotated[str, typer.Argument(help="all, step, path, experiments, suite, flight, sensed, soak, fuzz, fleet or fleet-scale.")]
 BenchQuick = Annotated[bool, typer.Option(help="Fewer repetitions (suite: 22 maps instead of 210).")]
 BenchProfile = Annotated[Optional[str], typer.Option(
     help="suite: only this profile (paper, safe, memory, guided; default all).")]

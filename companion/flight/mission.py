@@ -201,6 +201,9 @@ class MissionRunner(PlanLoop):
         st = v.stream_stats()
         r.setpoints_sent, r.setpoint_rate_hz = st.sent, st.rate_hz
         r.max_stream_gap_s = v.max_stream_gap_s
+        if v.stream_intervals_s:
+            q50, q99 = np.percentile(np.asarray(v.stream_intervals_s), [50, 99]) * 1e3
+            r.setpoint_interval_ms = (float(q50), float(q99))
         r.target_latency_s = v.targets.max_latency_s if v.targets.reports else None
         r.holds_kept_target = v.holds_kept_target
         r.link_counters = v.link.counters.as_dict()

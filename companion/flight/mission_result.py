@@ -33,6 +33,8 @@ class MissionResult:
     link_counters: dict = field(default_factory=dict)
     time_scale: float = 1.0
     max_stream_gap_s: float = 0.0
+    #: p50 / p99 of the wall time between two streamed setpoints, ms (the stream's jitter)
+    setpoint_interval_ms: tuple[float, float] = (float("nan"), float("nan"))
     #: The longest a streamed target waited for the vehicle's report of it (vehicle s; None: the
     #: vehicle never reported a target), and the holds that kept the target because it was late.
     target_latency_s: float | None = None
@@ -79,6 +81,8 @@ class MissionResult:
             **({"time_scale": self.time_scale, "flight_time_vehicle_s": round(self.flight_time_s * self.time_scale, 1),
                 "setpoint_rate_vehicle_hz": round(self.setpoint_rate_hz / self.time_scale, 1)}
                if self.time_scale != 1.0 else {}),
+            "setpoint_interval_p50_ms": round(self.setpoint_interval_ms[0], 1),
+            "setpoint_interval_p99_ms": round(self.setpoint_interval_ms[1], 1),
             "max_setpoint_gap_ms": round(self.max_stream_gap_s * 1e3, 1), "planning_cycles": self.cycles, "plan_p50_ms": round(self.plan_ms(50), 2), "plan_p99_ms": round(self.plan_ms(99), 2),
             **({"target_latency_s": round(self.target_latency_s, 2)} if self.target_latency_s is not None else {}),
             **({"holds_kept_target": self.holds_kept_target} if self.holds_kept_target else {}),

@@ -11,6 +11,7 @@ long enough for PX4's offboard-loss timer that we did not choose is kept as ``la
 from __future__ import annotations
 
 import asyncio
+from collections import deque
 import math
 import time
 from dataclasses import dataclass
@@ -52,6 +53,8 @@ class SetpointStreamer(VehicleCommands):
         self.setpoints_sent = 0
         self.max_stream_gap_s = 0.0  # longest pause between two setpoints while streaming (wall s)
         self._gap_ref: float | None = None
+        #: the latest intervals between two streamed setpoints (wall s): the stream's jitter
+        self.stream_intervals_s: deque[float] = deque(maxlen=50_000)
         #: The latest pause of our own setpoint stream long enough for PX4's offboard-loss timer
         #: (start, end) monotonic s — a host stall, not a pause we chose.
         self.last_stream_gap: tuple[float, float] | None = None
@@ -120,6 +123,7 @@ class SetpointStreamer(VehicleCommands):
         if self._stream_first_send is None:
             self._stream_first_send = now
         if self._gap_ref is not None:
+            self.stream_intervals_s.append(now - self._gap_ref)
             self.max_stream_gap_s = max(self.max_stream_gap_s, now - self._gap_ref)
             if (now - self._gap_ref) * self.time_scale >= OUTAGE_GAP_S:
                 self.last_stream_gap = (self._gap_ref, now)
