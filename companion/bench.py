@@ -243,8 +243,8 @@ def run_bench(what: str = "all", quick: bool = False, profile: str | None = None
         for c in ("map", "dialect", "planner", "exit", "vehicle rate Hz", "interval p50", "p99", "max gap",
                   "plan p50 ms", "p99", "breaches"):
             t.add_column(c, justify="right")
-        for row in bench_flights(quick):
-            t.add_row(*row)
+        for frow in bench_flights(quick):
+            t.add_row(*frow)
         con.print(t)
     if what in ("all", "path"):
         t = Table(title="one whole path, N = 40, I = 8, M = 200 (20 seeds)")
