@@ -79,6 +79,8 @@ def physics_step(v: MockVehicle) -> None:
     v._sim_time_s = t = round(t + PHYSICS_DT_S, 9)
     pm = v._pm
     if not pm.on_ground:
+        if v._armed and not v._flew_since_arm and v.config.traffic is not None:
+            v.config.traffic.clock.took_off(t)  # lift-off: a "takeoff" traffic clock starts now
         v._flew_since_arm = v._flew_since_arm or v._armed
         v._ground_since_s = None
         if v._takeoff_alt_m is not None and -pm.down_m >= v._takeoff_alt_m - 0.3:

@@ -7,7 +7,10 @@ A traffic file (JSON)::
                    "callsign": "N123AB",        # optional, <= 8 printable ASCII characters
                    "track": [[t_s, lat_deg, lon_deg, alt_m_amsl], ...]}]}   # >= 2 points, t increasing
 
-t is simulated seconds since the vehicle (or fleet) started. An aircraft is present while
+t is simulated seconds since the vehicle (or fleet) started — or, with ``"clock": "takeoff"``,
+since the first vehicle that shares the traffic lifted off (nothing is present before):
+a scenario whose aircraft must meet the vehicle on its route then does so however long the
+companion took to start. An aircraft is present while
 t0 <= t <= tN: position interpolated linearly between its points, heading, ground speed and climb
 rate those of the current segment; outside its track it is not there. Bad input is a ValueError
 naming the file and the key (``traffic.json: aircraft[1].track[0]: ...``).
@@ -30,6 +33,33 @@ MAX_TRACK_POINTS = 100_000
 MAX_TRAFFIC_FILE_BYTES = 16 * 1024 * 1024
 MAX_CALLSIGN = 8
 _AIRCRAFT_KEYS = frozenset({"icao", "callsign", "track"})
+CLOCKS = ("boot", "takeoff")
+
+
+class TrafficClock:
+    """When the traffic's time 0 is, in a vehicle's simulated seconds: at boot (0.0), or at the
+    first lift-off of any vehicle sharing the traffic (None until then). Thread-safe:
+    the vehicles of a fleet may run on several threads."""
+
+    def __init__(self, clock: str = "boot") -> None:
+        self.clock = clock
+        self._t0: float | None = 0.0 if clock == "boot" else None
+        self._lock = threading.Lock()
+
+    def took_off(self, t_s: float) -> None:
+        if self._t0 is not None:
+            return
+        with self._lock:
+            if self._t0 is None:
+                self._t0 = float(t_s)
+
+    def traffic_time(self, t_s: float) -> float | None:
+        """The traffic's time at simulated time ``t_s`` (None: it has not started)."""
+        t0 = self._t0
+        return None if t0 is None else t_s - t0
+
+    def __reduce__(self):  # a process of its own starts its own clock
+        return (TrafficClock, (self.clock,))
 
 
 def _fail(where: str, key: str, why: str) -> ValueError:
@@ -139,6 +169,8 @@ class TrafficSet:
     """The traffic a vehicle (or a fleet) sees: `from_obj` / `load_traffic` validate a traffic file."""
 
     aircraft: tuple[Aircraft, ...]
+    #: "boot" or "takeoff" (see the module docstring); shared by the vehicles given this set
+    clock: TrafficClock = field(default_factory=TrafficClock, compare=False)
 
     @classmethod
     def from_obj(cls, obj: Any, where: str = "traffic") -> "TrafficSet":
@@ -147,6 +179,12 @@ class TrafficSet:
             raise ValueError(f"{where}: expected a JSON object {{\"aircraft\": [...]}}, got {type(obj).__name__}")
         if "aircraft" not in obj:
             raise _fail(where, "aircraft", "missing (a list of {icao, callsign, track})")
+        unknown_top = sorted(set(obj) - {"aircraft", "clock"})
+        if unknown_top:
+            raise _fail(where, unknown_top[0], "unknown key (expected aircraft, clock)")
+        clock = obj.get("clock", "boot")
+        if clock not in CLOCKS:
+            raise _fail(where, "clock", f"expected boot or takeoff, got {clock!r}")
         raw = obj["aircraft"]
         if not isinstance(raw, list) or not raw:
             raise _fail(where, "aircraft", "expected a non-empty list of {icao, callsign, track}")
@@ -171,11 +209,16 @@ class TrafficSet:
             if "track" not in a:
                 raise _fail(where, f"{key}.track", "missing")
             out.append(Aircraft(icao, callsign, _track(where, f"{key}.track", a["track"])))
-        return cls(tuple(out))
+        return cls(tuple(out), TrafficClock(clock))
 
     def state_at(self, t_s: float) -> list[TrafficState]:
-        """Every aircraft whose track spans t_s: interpolated position, its segment's heading/speed/climb."""
+        """Every aircraft whose track spans the traffic's time at the vehicle's simulated time t_s
+        (:class:`TrafficClock`): interpolated position, its segment's heading/speed/climb."""
         out: list[TrafficState] = []
+        t = self.clock.traffic_time(t_s)
+        if t is None:
+            return out
+        t_s = t
         for a in self.aircraft:
             if not a.present(t_s):
                 continue
@@ -216,6 +259,7 @@ class TrafficTruth:
     aircraft tracks are put once into the vehicle's local NED frame about its home."""
 
     def __init__(self, traffic: TrafficSet, lat0: float, lon0: float, alt0: float):
+        self._clock = traffic.clock
         self._tracks: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         for a in traffic.aircraft:
             arr = np.asarray(a.track, dtype=float)
@@ -226,9 +270,14 @@ class TrafficTruth:
         self._lock = threading.Lock()
 
     def distances(self, t_s: np.ndarray, north_m: np.ndarray, east_m: np.ndarray) -> np.ndarray:
-        """Per sample: the horizontal distance to the nearest present aircraft (inf when none is)."""
+        """Per sample (the vehicle's simulated time): the horizontal distance to the nearest present
+        aircraft (inf when none is)."""
         t = np.asarray(t_s, dtype=float)
         best = np.full(t.shape, np.inf)
+        shift = self._clock.traffic_time(0.0)
+        if shift is None:
+            return best
+        t = t + shift
         for times, n, e in self._tracks:
             present = (t >= times[0]) & (t <= times[-1])
             d = np.hypot(np.interp(t, times, n) - north_m, np.interp(t, times, e) - east_m)

@@ -98,7 +98,7 @@ def traffic_for_sim(fleet: FleetScenario, anchor: LocalFrame) -> TrafficSet | No
         aircraft.append({"icao": int(a.icao), "callsign": a.callsign,
                          "track": [[float(t), float(la), float(lo), anchor.alt_m + float(a.alt_m)]
                                    for t, la, lo in zip(tr[:, 0], lat, lon)]})
-    return TrafficSet.from_obj({"aircraft": aircraft}, "traffic")
+    return TrafficSet.from_obj({"aircraft": aircraft, "clock": fleet.traffic_clock}, "traffic")
 
 
 async def run_fleet_demo(map_path: str | Path, dialect: str = defaults.DEMO_DIALECT, speedup: float = defaults.SPEEDUP,

@@ -8,7 +8,9 @@
 "traffic": [{"icao": "A1B2C3",                                 # hex text or an int 0..0xFFFFFF
              "callsign": "DLH4AB",                             # optional, at most 8 characters
              "alt_m": 120,                                     # above the scenario origin's altitude
-             "track": [[t_s, north, east], ...]}]              # >= 2 points, t strictly increasing
+             "track": [[t_s, north, east], ...]}],             # >= 2 points, t strictly increasing
+"traffic_clock": "boot"                                        # or "takeoff": traffic time 0 is the
+                                                               # first vehicle's lift-off
 ```
 (1..64 vehicles; vehicle i gets MAVLink system id i + 1; names unique; starts at least 1 m apart;
 traffic times in simulated seconds since the start, >= 0). Unknown keys are ignored, as in the rest
@@ -81,6 +83,8 @@ class FleetScenario:
     vehicles: tuple[FleetVehicle, ...]
     traffic: tuple[TrafficTrack, ...] = ()
     separation_m: float | None = None
+    #: "boot" (traffic times from the simulation's start) or "takeoff" (from the first lift-off)
+    traffic_clock: str = "boot"
 
 
 # ---- the scenario's own area and obstacles (raw, no margin) ----------------------------------
@@ -252,9 +256,12 @@ def read_fleet(path: str, obj: object) -> FleetScenario | None:
         return None
     separation = _separation(path, obj)
     traffic = _traffic(path, obj)
+    clock = obj.get("traffic_clock", "boot")
+    if clock not in ("boot", "takeoff"):
+        raise FenceFileError(path, f"expected \"boot\" or \"takeoff\", got {clock!r}"[:200], "traffic_clock")
     if obj.get("vehicles") is None:
         return None
-    return FleetScenario(_vehicles(path, obj), traffic, separation)
+    return FleetScenario(_vehicles(path, obj), traffic, separation, clock)
 
 
 def load_fleet(path: str | Path) -> FleetScenario:

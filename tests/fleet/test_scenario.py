@@ -179,3 +179,11 @@ def test_fleet_map1_6_crosses_map1():
     assert min(np.hypot(*(a - b)) for a, b in itertools.combinations(pts, 2)) >= 15.0
     lengths = _reachable(fs, fleet)
     assert all(np.isfinite(lengths))
+
+
+def test_traffic_clock_is_read_and_checked(tmp_path):
+    track = [{"icao": 7, "alt_m": 10, "track": [[0, 0, 0], [5, 10, 10]]}]
+    assert load_fleet(write(tmp_path, vehicles=TWO, traffic=track)).traffic_clock == "boot"
+    assert load_fleet(write(tmp_path, vehicles=TWO, traffic=track, traffic_clock="takeoff")).traffic_clock == "takeoff"
+    with pytest.raises(FenceFileError, match="traffic_clock"):
+        load_fleet(write(tmp_path, vehicles=TWO, traffic=track, traffic_clock="dawn"))

@@ -195,3 +195,28 @@ def test_traffic_goes_through_the_stream_schedule(threaded_vehicle, client_facto
     v.wait_until_blocking(lambda s: s.time_s > t0 + 1.0, 10)
     c.drain()
     assert c.recv("ADSB_VEHICLE", 0.5) is None and v.counters["dropped_by_outage"] > 0
+
+
+def test_a_takeoff_clock_starts_at_the_first_lift_off():
+    """``"clock": "takeoff"``: no aircraft before any vehicle sharing the set lifts off; afterwards
+    the track runs from that moment (ADS-B and the truth alike); a copy in another process
+    (pickle) starts its own clock."""
+    import pickle
+
+    obj = _obj(track=[[0, LAT0, LON0, 600], [10, LAT0 + 0.001, LON0, 600]])
+    boot = TrafficSet.from_obj(obj, "t.json")
+    assert len(boot.state_at(5.0)) == 1 and boot.clock.clock == "boot"
+    ts = TrafficSet.from_obj({**obj, "clock": "takeoff"}, "t.json")
+    truth = TrafficTruth(ts, LAT0, LON0, ALT0)
+    assert ts.state_at(5.0) == [] and math.isinf(truth.distances([5.0], [0.0], [0.0])[0])
+    ts.clock.took_off(100.0)
+    ts.clock.took_off(130.0)  # a second vehicle: the first lift-off counts
+    assert ts.state_at(99.0) == [] and ts.state_at(111.0) == []
+    s = ts.state_at(105.0)[0]
+    assert s.lat_deg == pytest.approx(LAT0 + 0.0005)
+    assert truth.distances([105.0], [0.0], [0.0])[0] == pytest.approx(111.2 / 2, rel=0.01)
+    assert pickle.loads(pickle.dumps(ts)).state_at(105.0) == []
+    with pytest.raises(ValueError, match="t.json: clock: expected boot or takeoff"):
+        TrafficSet.from_obj({**obj, "clock": "noon"}, "t.json")
+    with pytest.raises(ValueError, match="t.json: clocks: unknown key"):
+        TrafficSet.from_obj({**obj, "clocks": "boot"}, "t.json")
