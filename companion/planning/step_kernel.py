@@ -14,17 +14,21 @@ area, the escape rule) is decided by :mod:`.compiled_step`, which then
 runs the numpy step instead. A ``False`` status from :func:`run` means the objective asked for
 the numpy step; the caller restores the generator's state and runs numpy.
 
-Everything compiled lives in this one file on purpose: numba's cache is invalidated by the
-source file of the cached function only, so a kernel split over files could load a stale
-callee from the cache after an edit.
+numba's cache is invalidated by the source file of the cached function only, while these
+kernels compile in the geometry of :mod:`.kernel_geometry`: :func:`drop_stale_cache` (run at
+import) removes this file's cache index when that file is newer, so an edit there never runs
+with a stale copy of it.
 """
 
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numba
 import numpy as np
+
+from companion.planning import kernel_geometry as G
 
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
@@ -65,141 +69,6 @@ def pairwise_sum(a: np.ndarray, n: int) -> float:
     n2 = n // 2
     n2 -= n2 % 8
     return pairwise_sum(a, n2) + pairwise_sum(a[n2:], n - n2)
-
-
-@_jit
-def _outside_area(px: float, py: float, area: np.ndarray, m: float) -> bool:
-    for k in range(area.shape[0]):
-        if m > 0:
-            ok = (px - area[k, 0] >= m) and (area[k, 2] - px >= m) and (py - area[k, 1] >= m) and (area[k, 3] - py >= m)
-        else:
-            ok = (px > area[k, 0]) and (px < area[k, 2]) and (py > area[k, 1]) and (py < area[k, 3])
-        if not ok:
-            return True
-    return False
-
-
-@_jit
-def _point_segment_dist(cx: float, cy: float, ax: float, ay: float, bx: float, by: float) -> float:
-    abx, aby = bx - ax, by - ay
-    denom = abx * abx + aby * aby
-    t = ((cx - ax) * abx + (cy - ay) * aby) / (denom if denom > 0 else 1.0)
-    t = min(max(t, 0.0), 1.0)
-    dx = cx - (ax + t * abx)
-    dy = cy - (ay + t * aby)
-    return math.sqrt(dx * dx + dy * dy)
-
-
-@_jit
-def _rect_sq(px: float, py: float, r: np.ndarray, k: int) -> float:
-    dx = max(max(r[k, 0] - px, 0.0), px - r[k, 2])
-    dy = max(max(r[k, 1] - py, 0.0), py - r[k, 3])
-    return dx * dx + dy * dy
-
-
-@_jit
-def _segment_rect_hit(ax: float, ay: float, bx: float, by: float, r: np.ndarray, k: int, m: float) -> bool:
-    """``obstacle_kernels._segment_rect_hits`` for one pair."""
-    xmin, ymin, xmax, ymax = r[k, 0], r[k, 1], r[k, 2], r[k, 3]
-    dx, dy = bx - ax, by - ay
-    inf = np.inf
-    if dx == 0:
-        inx = (ax > xmin) and (ax < xmax)
-        lo_x = -inf if inx else inf
-        hi_x = inf if inx else -inf
-    else:
-        tx1, tx2 = (xmin - ax) / dx, (xmax - ax) / dx
-        lo_x, hi_x = min(tx1, tx2), max(tx1, tx2)
-    if dy == 0:
-        iny = (ay > ymin) and (ay < ymax)
-        lo_y = -inf if iny else inf
-        hi_y = inf if iny else -inf
-    else:
-        ty1, ty2 = (ymin - ay) / dy, (ymax - ay) / dy
-        lo_y, hi_y = min(ty1, ty2), max(ty1, ty2)
-    lo = max(max(lo_x, lo_y), 0.0)
-    hi = min(min(hi_x, hi_y), 1.0)
-    if lo < hi:
-        return True
-    if m <= 0:
-        return False
-    mm = m * m
-    if _rect_sq(ax, ay, r, k) < mm or _rect_sq(bx, by, r, k) < mm:
-        return True
-    return (_point_segment_dist(xmin, ymin, ax, ay, bx, by) < m or _point_segment_dist(xmax, ymin, ax, ay, bx, by) < m
-            or _point_segment_dist(xmax, ymax, ax, ay, bx, by) < m or _point_segment_dist(xmin, ymax, ax, ay, bx, by) < m)
-
-
-@_jit
-def _rect_pair_hit(ax: float, ay: float, bx: float, by: float, r: np.ndarray, k: int, m: float) -> bool:
-    """``visibility.rect_pair_hits`` for one pair (the fast exact test)."""
-    dx, dy = bx - ax, by - ay
-    dxs = 1e-300 if dx == 0.0 else dx
-    dys = 1e-300 if dy == 0.0 else dy
-    x0, y0, x1, y1 = r[k, 0], r[k, 1], r[k, 2], r[k, 3]
-    t1 = (x0 - m - ax) / dxs
-    t2 = (x1 + m - ax) / dxs
-    u1 = (y0 - m - ay) / dys
-    u2 = (y1 + m - ay) / dys
-    lo = max(max(min(t1, t2), min(u1, u2)), 0.0)
-    hi = min(min(max(t1, t2), max(u1, u2)), 1.0)
-    if not lo < hi:
-        return False
-    if m <= 0.0:
-        return True
-    c0x, c1x = ax + lo * dx, ax + hi * dx
-    c0y, c1y = ay + lo * dy, ay + hi * dy
-    left = (c0x < x0) and (c1x < x0)
-    right = (c0x > x1) and (c1x > x1)
-    down = (c0y < y0) and (c1y < y0)
-    up = (c0y > y1) and (c1y > y1)
-    if not ((left or right) and (down or up)):
-        return True
-    cx = x0 if left else x1
-    cy = y0 if down else y1
-    den = dx * dx + dy * dy
-    t = ((cx - ax) * dx + (cy - ay) * dy) / (den if den > 0 else 1.0)
-    t = min(max(t, 0.0), 1.0)
-    ex, ey = ax + t * dx - cx, ay + t * dy - cy
-    return ex * ex + ey * ey < m * m
-
-
-@_jit
-def _clearance(px: float, py: float, rects: np.ndarray, edges: np.ndarray) -> float:
-    """``ObstacleSet.clearance`` of one point: signed distance to the nearest raw rectangle and
-    to the border of the area (``edges`` (4·A, 4) ``[ax, ay, bx, by]``, four per box)."""
-    c = np.inf
-    for q in range(edges.shape[0] // 4):  # area_clearance: +inside, −outside, per polygon
-        d = np.inf
-        crossings = 0
-        for e in range(4 * q, 4 * q + 4):
-            ax, ay, bx, by = edges[e, 0], edges[e, 1], edges[e, 2], edges[e, 3]
-            d = min(d, _point_segment_dist(px, py, ax, ay, bx, by))
-            if (ay > py) != (by > py) and px < ax + (py - ay) * (bx - ax) / (by - ay):
-                crossings += 1
-        c = min(c, d if (crossings % 2 == 1 and d > 1e-12) else -d)
-    for k in range(rects.shape[0]):
-        ex = max(rects[k, 0] - px, px - rects[k, 2])
-        ey = max(rects[k, 1] - py, py - rects[k, 3])
-        c = min(c, math.hypot(max(ex, 0.0), max(ey, 0.0)) + min(max(ex, ey), 0.0))
-    return c
-
-
-@_jit
-def _clear_by(px: float, py: float, rects: np.ndarray, edges: np.ndarray, need: float, reach: float) -> bool:
-    """``ObstacleSet.clear_by`` of one point (the tracking-budget test of a target)."""
-    c = _clearance(px, py, rects, edges)
-    if c >= need:
-        return True
-    if not (c >= need - reach) or not reach > 0:
-        return False
-    h = 1e-4
-    gx = (_clearance(px + h, py + 0.0, rects, edges) - _clearance(px - h, py - 0.0, rects, edges)) / (2 * h)
-    gy = (_clearance(px + 0.0, py + h, rects, edges) - _clearance(px - 0.0, py - h, rects, edges)) / (2 * h)
-    ng = math.hypot(gx, gy)
-    if ng < 1e-3:  # a crest between zones: no direction gains clearance
-        return True
-    return _clearance(px + reach * (gx / ng), py + reach * (gy / ng), rects, edges) < need
 
 
 @_jit
@@ -261,14 +130,14 @@ def evaluate(x, n, rects, m, area, box, dist_mode, ray_lim, seg_mode, current, p
                 else:
                     h = ex if ey < 0 else (ey if ex <= 0 else np.inf)
                     d[k] = max(h, 0.0)
-        if has_area and _outside_area(px, py, area, m):
+        if has_area and G.outside_area(px, py, area, m):
             viol += 1
         if seg_mode == SEG_CROSSINGS:  # ObstacleSet.segment_violations replaces the count
             viol = 0
             for k in range(R):
-                if _segment_rect_hit(cx0, cy0, px, py, rects, k, m):
+                if G.segment_rect_hit(cx0, cy0, px, py, rects, k, m):
                     viol += 1
-            if has_area and (_outside_area(cx0, cy0, area, m) or _outside_area(px, py, area, m)):
+            if has_area and (G.outside_area(cx0, cy0, area, m) or G.outside_area(px, py, area, m)):
                 viol += 1
         elif seg_mode == SEG_BLOCKED:  # SegmentTester.clear: the end's count + 1 if blocked
             blocked = False
@@ -276,14 +145,14 @@ def evaluate(x, n, rects, m, area, box, dist_mode, ray_lim, seg_mode, current, p
             loy, hiy = min(cy0, py), max(cy0, py)
             for k in range(R):
                 if (lox < rects[k, 2] + m and hix > rects[k, 0] - m and loy < rects[k, 3] + m and hiy > rects[k, 1] - m
-                        and _rect_pair_hit(cx0, cy0, px, py, rects, k, m)):
+                        and G.rect_pair_hit(cx0, cy0, px, py, rects, k, m)):
                     blocked = True
                     break
-            if not blocked and has_area and (_outside_area(cx0, cy0, area, m) or _outside_area(px, py, area, m)):
+            if not blocked and has_area and (G.outside_area(cx0, cy0, area, m) or G.outside_area(px, py, area, m)):
                 blocked = True
             if blocked:
                 viol += 1
-        if breach > 0 and not _clear_by(px, py, brects, edges, bneed, breach):  # the tracking budget
+        if breach > 0 and not G.clear_by(px, py, brects, edges, bneed, breach):  # the tracking budget
             viol += 1
         g = math.hypot(px - goal[0], py - goal[1])
         if term_kind != TERM_F1 and viol == 0:
@@ -557,10 +426,10 @@ def paper_path(rng, rects, m, area, start, goal, has_bounds, bounds, region_m, n
                 overlap = overlap and sx <= 0.0 and sy <= 0.0
         st_visible[s] = nv
         if box[0] <= goal[0] <= box[2] and box[1] <= goal[1] <= box[3]:
-            bad = area.shape[0] > 0 and _outside_area(goal[0], goal[1], area, m)
+            bad = area.shape[0] > 0 and G.outside_area(goal[0], goal[1], area, m)
             for k in range(nv):  # ObstacleSet.point_hits at the goal
                 if m > 0:
-                    if _rect_sq(goal[0], goal[1], vis, k) < mm:
+                    if G.rect_sq(goal[0], goal[1], vis, k) < mm:
                         bad = True
                 elif vis[k, 0] < goal[0] < vis[k, 2] and vis[k, 1] < goal[1] < vis[k, 3]:
                     bad = True
@@ -594,3 +463,29 @@ def paper_path(rng, rects, m, area, start, goal, has_bounds, bounds, region_m, n
                 npath += 1
     return (path[:npath].copy(), success, steps, st_next[:steps].copy(), st_reached[:steps].copy(),
             st_feasible[:steps].copy(), st_phi[:steps].copy(), st_evals[:steps].copy(), st_visible[:steps].copy())
+
+
+def drop_stale_cache(cache_dir: str | Path | None, dependency: str | Path, stem: str = "step_kernel") -> int:
+    """Remove the numba cache index files of this module (``STEM.*.nbi`` in ``cache_dir``) that
+    are older than ``dependency`` (a source file the cached kernels compile in); how many went.
+    The next call then compiles afresh and writes a new index."""
+    if not cache_dir:
+        return 0
+    newest = Path(dependency).stat().st_mtime
+    gone = 0
+    for f in Path(cache_dir).glob(f"{stem}.*.nbi"):
+        try:
+            if f.stat().st_mtime < newest:
+                f.unlink()
+                gone += 1
+        except OSError:
+            pass  # another process got there first, or a read-only cache: numba copes
+    return gone
+
+
+def _cache_dir_known() -> bool:
+    return bool(getattr(getattr(run, "_cache", None), "_cache_path", None))
+
+
+drop_stale_cache(getattr(getattr(run, "_cache", None), "_cache_path", None), G.__file__)
+

@@ -174,3 +174,24 @@ def test_reference_cabc_still_reachable():
     a = minimise(problem, box[:2], box[2:], 10, 2, np.random.default_rng(1), 20, "numpy")
     b = cabc_minimise(problem.evaluate, box[:2], box[2:], 10, 2, np.random.default_rng(1), 20)
     assert np.array_equal(a.x, b.x) and a.phi == b.phi
+
+
+def test_an_edit_of_the_geometry_drops_the_kernels_cache_index(tmp_path):
+    """numba checks a cached kernel against its own file only; step_kernel's index goes when
+    kernel_geometry.py is newer (the kernels compile its code in)."""
+    import os
+
+    from companion.planning import step_kernel as K
+
+    dep = tmp_path / "kernel_geometry.py"
+    dep.write_text("# geometry\n")
+    old, new, other = tmp_path / "step_kernel.run-1.py311.nbi", tmp_path / "step_kernel.evaluate-2.py311.nbi", tmp_path / "other.f-1.py311.nbi"
+    for f in (old, new, other):
+        f.write_text("index")
+    os.utime(old, (1_000, 1_000))
+    os.utime(other, (1_000, 1_000))
+    os.utime(new, (dep.stat().st_mtime + 10, dep.stat().st_mtime + 10))
+    assert K.drop_stale_cache(tmp_path, dep) == 1
+    assert not old.exists() and new.exists() and other.exists()
+    assert K.drop_stale_cache(None, dep) == 0
+    assert K._cache_dir_known()  # the guard found numba's cache directory of this module
