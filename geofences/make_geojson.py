@@ -1,7 +1,7 @@
 """Regenerate the geographic example files in this folder with Beeline's own writers.
 
-- ``map1.geojson`` / ``map2.geojson``: the paper's maps (``map1.json`` / ``map2.json``, local
-  metres) placed at a real location — origin 47.3977 N, 8.5456 E, 488 m AMSL, next to PX4's
+- ``map1.geojson`` / ``map2.geojson`` / ``map2_thin.geojson``: the paper's maps (``map1.json`` /
+  ``map2.json``, local metres, and map #2 with its cup's walls thinned to 3 m, issue 14) placed at a real location — origin 47.3977 N, 8.5456 E, 488 m AMSL, next to PX4's
   default SITL home — as exclusion polygons, an inclusion polygon for the map bounds, and the
   start/goal points (plus the ``origin`` and ``bounds_ne`` members so they load back exactly).
 - ``example.plan``: a small QGroundControl plan near the same origin with a rotated-rectangle
@@ -63,7 +63,7 @@ def example_plan() -> Path:
 
 
 def main() -> None:
-    for p in (place_map("map1"), place_map("map2"), example_plan()):
+    for p in (place_map("map1"), place_map("map2"), place_map("map2_thin"), example_plan()):
         if p is not None:
             print(f"wrote {p.relative_to(HERE.parent)}")
 

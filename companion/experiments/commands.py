@@ -18,6 +18,7 @@ from pathlib import Path
 
 from companion.experiments import inverse as inv
 from companion.experiments import report
+from companion.experiments.crossings import CrossingTally, ZoneCrossings
 from companion.experiments.runner import RowStats, Scenario, check_reachable, paper_config, run_rows
 from companion.experiments.tables import MAPS, PAPER_OMEGA_STAR, Experiment
 
@@ -113,26 +114,35 @@ def run_table(exp: Experiment, map_path: str | None, runs: int | None, executor,
     scenario = Scenario.load(map_path or MAPS[exp.map_name])
     check_reachable(scenario)
     configs = [paper_config(r.weights, r.iters) for r in rows]
+    crossings = CrossingTally(ZoneCrossings.from_fences(scenario.fences, configs[0].margin_m), len(configs))
     t0 = time.perf_counter()
     with _RunProgress(console, exp.name, len(configs) * k) as bar:
-        stats = run_rows(scenario, configs, k, executor, setup.seed, bar.advance)
+        def finished(result) -> None:
+            bar.advance()
+            crossings.add(result)
+
+        stats = run_rows(scenario, configs, k, executor, setup.seed, finished)
     wall = time.perf_counter() - t0
 
     paper_cols = tuple(f"paper {c}" for c in STAT_COLUMNS)
     cells = []
-    for row, s in zip(rows, stats):
+    for i, (row, s) in enumerate(zip(rows, stats)):
         p = row.paper
         cells.append((*exp.row_label(row).values(), *_stat_cells(s),
-                      p.target, p.avg_path_m, p.std_path_m, p.avg_time_s, p.std_time_s, s.mean_fail_gap_m))
+                      p.target, p.avg_path_m, p.std_path_m, p.avg_time_s, p.std_time_s, s.mean_fail_gap_m,
+                      crossings.runs_crossing(i), crossings.arrived_crossing(i)))
     cfg = configs[0]
     iters = sorted({c.iters for c in configs})
     settings = (f"{scenario.name}, {k} runs per row, M = {cfg.max_steps}, "
                 f"I = {'varies' if len(iters) > 1 else iters[0]}, N = {cfg.bees} bees, region {cfg.region_m:g} m, "
                 f"profile {cfg.profile}, ray distances, margin 0. avgP/stdP/avgT/stdT over successful runs; "
-                f"times in seconds; fail gap = mean distance (m) from the goal at which the failed runs ended."
+                f"times in seconds; fail gap = mean distance (m) from the goal at which the failed runs ended; "
+                f"crossed = runs whose path has a segment entering a zone's interior (shapely; margin 0, so the "
+                f"inflated zones are the raw ones), arrived crossed = those of them that reached the goal."
                 + (f" {exp.note}." if exp.note else ""))
-    table = report.Table(f"{exp.name}: {exp.title}", (*exp.varies, *STAT_COLUMNS, *paper_cols, "fail gap"), tuple(cells),
-                         note=settings)
+    table = report.Table(f"{exp.name}: {exp.title}",
+                         (*exp.varies, *STAT_COLUMNS, *paper_cols, "fail gap", "crossed", "arrived crossed"),
+                         tuple(cells), note=settings)
     report.print_table(table)
     stem = setup.out / exp.name
     fig = report.plot_paths(
@@ -141,10 +151,20 @@ def run_table(exp: Experiment, map_path: str | None, runs: int | None, executor,
         stem.with_name(f"{exp.name}_paths.png"),
         title=f"{exp.name}: best path of each row ({scenario.name})",
     )
-    md = report.to_markdown(table) + f"\n{_footer(setup, wall, len(configs) * k)}\n\n![best paths]({fig.name})\n"
+    md = (report.to_markdown(table) + f"\n{_footer(setup, wall, len(configs) * k)} {_crossed_zones(crossings)}\n\n"
+          f"![best paths]({fig.name})\n")
     written = report.write_text_files({stem.with_suffix(".md"): md, stem.with_suffix(".csv"): report.to_csv(table)})
     console.print(f"{exp.name}: {len(configs) * k} runs in {wall:.1f} s; wrote {', '.join(str(p) for p in [*written, fig])}")
     return [*written, fig]
+
+
+def _crossed_zones(tally: CrossingTally) -> str:
+    """One sentence: how many runs (all rows) crossed each zone, zones as indices into the map's zones."""
+    by_zone = tally.by_zone()
+    if not by_zone:
+        return "No run crossed a zone."
+    return "Runs crossing each zone (index in the map's zones, all rows): " + ", ".join(
+        f"zone {z}: {n}" for z, n in by_zone.items()) + "."
 
 
 def _row_title(exp: Experiment, row, s: RowStats) -> str:
