@@ -181,6 +181,15 @@ class ObstacleSet(RayQueries, ClearanceQueries):
         ``(xmin, ymin, xmax, ymax)`` (:meth:`visible_mask`); inclusion zones are kept whole (the
         area matters everywhere)."""
         box = np.asarray(box, dtype=float)
+        if not self.polys.count and not len(self.circles):  # rectangles only: one pass (every step)
+            sx = np.maximum(self._x0 - box[2], box[0] - self._x1)
+            sy = np.maximum(self._y0 - box[3], box[1] - self._y1)
+            dx, dy = np.maximum(sx, 0.0), np.maximum(sy, 0.0)
+            keep = _within(dx * dx + dy * dy, self.margin_m)
+            whole = bool(np.all((sx[keep] <= 0.0) & (sy[keep] <= 0.0)))
+            return ObstacleSet(rects=self.rects[keep], polys=self.polys, circles=self.circles, margin_m=self.margin_m,
+                               incl_polys=self.incl_polys, incl_circles=self.incl_circles,
+                               _visible_box=box if whole else None)
         keep = self.visible_mask(box)
         r = self.rects[keep[:len(self.rects)]]
         overlap = (np.maximum(r[:, 0] - box[2], box[0] - r[:, 2]) <= 0.0) & (np.maximum(r[:, 1] - box[3], box[1] - r[:, 3]) <= 0.0)
