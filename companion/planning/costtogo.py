@@ -16,6 +16,15 @@ changed (a delta touching obstacles not yet sensed rebuilds nothing). The graph 
 whole — nodes, visibility edges and Dijkstra: any added zone can lengthen every route and the
 dense Dijkstra is global, so there is no cheaper exact update — and the lattice cache of the
 old graph is dropped.
+
+Scale (issue 14): the graph is built lazily, on the first query that needs it. Over more than
+:data:`DENSE_MAX_ZONES` known zones the dense graph (time ~K³, memory ~K²) is never built:
+h comes from the sparse :class:`~companion.planning.visibility_index.VisibilityIndex` instead —
+the route from the vehicle's position to the goal (A*), cached by node with each node's
+remaining length, and h(x) = min over the cached nodes visible from x of |x − n| + D(n), the
+same formula over the nodes of the routes found so far (a route is searched again from a
+position that sees none of them). :meth:`CostToGo.route` gives the whole route (the offline
+plan with every fence known).
 """
 
 from __future__ import annotations
@@ -28,8 +37,11 @@ import numpy as np
 from companion.geo.obstacles import ESCAPE_TOL_M, ObstacleSet
 from companion.planning.goal_term import Bounds, f1_goal_distance
 from companion.planning.visibility import GoalGraph, SegmentTester
+from companion.planning.visibility_index import RouteCache, VisibilityIndex
 
 _CELLS = 10  # lattice cells per region side
+#: Above this many known zones h comes from the sparse route cache, not the dense graph.
+DENSE_MAX_ZONES = 300
 #: The goal term of a point from which no known route reaches the goal is this + f1,
 #: metres. It must stay finite (cABC's fitness 1/(1+Φ) and Deb's rules need real numbers) and
 #: exceed any real route on a map (a 1000 km route is 1e6 m), so a reachable candidate always
@@ -49,9 +61,13 @@ class CostToGo:
     def __init__(self, goal, bounds=None) -> None:
         self.goal = np.asarray(goal, dtype=float).reshape(2)
         self.bounds = bounds
-        self.graph: GoalGraph | None = None
         self.builds = 0
+        self._known: ObstacleSet | None = None
+        self._graph: GoalGraph | None = None
+        self._index: VisibilityIndex | None = None
+        self._routes = RouteCache()
         self._grid: tuple | None = None
+        self._local: tuple[GoalGraph | None] | None = None  # sparse mode: the prepared region's graph
         self._cache: dict = {}
 
     @classmethod
@@ -62,23 +78,90 @@ class CostToGo:
         return None  # h depends on the obstacles, not on the places visited
 
     def update(self, known: ObstacleSet) -> None:
-        """Rebuild the graph over ``known`` (all obstacles known so far)."""
-        self.graph = GoalGraph.build(known, self.goal, self.bounds) if known.count or known.has_inclusion else None
+        """The graph is over ``known`` (all obstacles known so far) from now on; built when needed."""
+        self._known = known if known.count or known.has_inclusion else None
+        self._graph = None
+        self._index = None
+        self._routes = RouteCache()
         self.builds += 1
         self._grid = None
+        self._local = None
         self._cache = {}
 
     @property
     def trivial(self) -> bool:
-        return self.graph is None
+        return self._known is None
+
+    @property
+    def sparse(self) -> bool:
+        """h comes from the route cache over the sparse index (many known zones)."""
+        return self._known is not None and self._known.count > DENSE_MAX_ZONES
+
+    @property
+    def graph(self) -> GoalGraph | None:
+        """The dense goal graph over the known zones (None: nothing known; built on first use).
+        In :attr:`sparse` mode: a graph of the cached route nodes only, with the whole-set tester."""
+        if self._known is None:
+            return None
+        if self.sparse:
+            ids, dist = self._routes.arrays()
+            idx = self.index
+            return GoalGraph(self.goal, np.vstack([self.goal[None], idx.nodes[ids]]),
+                             np.concatenate([[0.0], dist]), self._whole_tester())
+        if self._graph is None:
+            self._graph = GoalGraph.build(self._known, self.goal, self.bounds)
+        return self._graph
+
+    @property
+    def index(self) -> VisibilityIndex:
+        """The sparse visibility index over the known zones (built on first use)."""
+        if self._index is None:
+            self._index = VisibilityIndex(self._known if self._known is not None else ObstacleSet(), self.bounds)
+        return self._index
+
+    def _whole_tester(self) -> SegmentTester:
+        t = self._cache.get("tester")
+        if t is None:
+            t = self._cache["tester"] = SegmentTester(self._known)
+        return t
+
+    def route(self, start) -> np.ndarray | None:
+        """The shortest route (K, 2) from ``start`` (2,) to the goal over the known zones' visibility
+        graph (exact up to the index's batch size, within 1 % above: planning/visibility_index.py),
+        or None when the graph has none."""
+        start = np.asarray(start, dtype=float).reshape(2)
+        if self._known is None:
+            return np.vstack([start, self.goal])
+        length, path = self.index.route(start, self.goal, known=self._routes if self.sparse else None)
+        return path if math.isfinite(length) else None
+
+    def _sparse_cost(self, x: np.ndarray, search: bool) -> np.ndarray:
+        """h at points (N, 2) from the cached route nodes (``search``: a point that sees none of
+        them gets a route of its own first)."""
+        idx = self.index
+        out = np.full(len(x), np.inf)
+        for i, p in enumerate(x):
+            ids, dist = self._routes.arrays()
+            if len(ids):
+                ok = idx.clear(p, idx.nodes[ids])
+                direct = idx.clear(p, self.goal[None])[0]
+                vals = np.where(ok, np.hypot(*(idx.nodes[ids] - p).T) + dist, np.inf)
+                best = float(vals.min()) if len(vals) else math.inf
+                out[i] = min(best, float(np.hypot(*(p - self.goal)))) if direct else best
+            if not math.isfinite(out[i]) and search and bool(idx.free(p[None])[0]):
+                length, _ = idx.route(p, self.goal, known=self._routes)
+                out[i] = length
+        return out
 
     def exact(self, x: np.ndarray) -> np.ndarray:
         """Exact h at points (N, 2) (``inf`` where no known route exists). A point inside the
         margin sees no node by the plain segment test; its first leg is judged by the escape
         rule instead (never nearer the raw zones than the point: the graph's segment test at
         the point's own clearance), so a vehicle pushed into the margin keeps its cost-to-go."""
-        if self.graph is None:
+        if self._known is None:
             return f1_goal_distance(x, self.goal)
+        if self.sparse:
+            return self._sparse_cost(np.asarray(x, dtype=float).reshape(-1, 2), search=True)
         h = self.graph.cost(x)
         known = self.graph.tester.obstacles
         bad = np.flatnonzero(~np.isfinite(h))
@@ -96,9 +179,13 @@ class CostToGo:
         the lattice is aligned to them (spacing region/10) and its values are kept until the
         graph changes, so overlapping regions reuse them."""
         self._grid = None
-        if self.graph is None:
+        self._local = None
+        if self._known is None:
             return
         box = np.asarray(box, dtype=float)
+        if self.sparse:
+            self._prepare_sparse(box, region_m)
+            return
         side = float(region_m) if region_m else float(max(box[2] - box[0], box[3] - box[1]))
         step = side / _CELLS
         if self.bounds is not None:
@@ -152,11 +239,46 @@ class CostToGo:
         vals = _extend(vals.reshape(len(gx), len(gy)), float(gx[1] - gx[0]), float(gy[1] - gy[0]))
         self._grid = (span, gx, gy, vals, subset, tester)
 
+    def _prepare_sparse(self, box: np.ndarray, region_m: float | None) -> None:
+        """The region's h from the route cache: a route from the region's centre when no cached
+        node is seen from there, then the cached nodes that can matter in the box (the rule of
+        :meth:`GoalGraph.relevant`) and a tester over the zones near them and the box."""
+        centre = 0.5 * (box[:2] + box[2:])
+        side = float(region_m) if region_m else float(max(box[2] - box[0], box[3] - box[1]))
+        if self.bounds is not None:  # the box is clipped to the bounds: its centre may be off the agent
+            half = 0.5 * side
+            b = np.asarray(self.bounds, dtype=float)
+            centre = np.where(box[:2] <= b[:2] + 1e-9, box[2:] - half, centre)
+            centre = np.where(box[2:] >= b[2:] - 1e-9, box[:2] + half, centre)
+            centre = np.clip(centre, box[:2], box[2:])
+        h0 = float(self._sparse_cost(centre[None], search=True)[0])
+        ids, dist = self._routes.arrays()
+        if not len(ids) or not math.isfinite(h0):
+            self._local = (None,)
+            return
+        idx = self.index
+        nodes = idx.nodes[ids]
+        radius = 0.5 * math.hypot(box[2] - box[0], box[3] - box[1])
+        keep = np.hypot(*(nodes - centre).T) + dist <= h0 + 2.0 * radius + 1e-9
+        nodes, dist = nodes[keep], dist[keep]
+        lo = np.minimum(box[:2], nodes.min(axis=0))
+        hi = np.maximum(box[2:], nodes.max(axis=0))
+        local = self._known.subset(idx.zones.near(lo, hi))
+        g = GoalGraph(self.goal, np.vstack([self.goal[None], nodes]), np.concatenate([[0.0], dist]), SegmentTester(local))
+        self._local = (g,)
+
     def __call__(self, x: np.ndarray) -> np.ndarray:
         """h at candidates (N, 2) inside the prepared box; unreachable points get a large finite
         value (so Deb's rules and the fitness stay well defined)."""
-        if self.graph is None:
+        if self._known is None:
             return f1_goal_distance(x, self.goal)
+        if self._local is not None:
+            g = self._local[0]
+            h = g.cost(x) if g is not None else np.full(len(x), np.inf)
+            return np.where(np.isfinite(h), h, UNREACHED_PENALTY_M + f1_goal_distance(x, self.goal))
+        if self.sparse:
+            h = self._sparse_cost(np.asarray(x, dtype=float).reshape(-1, 2), search=False)
+            return np.where(np.isfinite(h), h, UNREACHED_PENALTY_M + f1_goal_distance(x, self.goal))
         if self._grid is None:
             h = self.graph.cost(x)
             return np.where(np.isfinite(h), h, UNREACHED_PENALTY_M + f1_goal_distance(x, self.goal))

@@ -152,6 +152,17 @@ class Planner:
                 return h
         return float(np.hypot(*(p[0] - self.goal)))
 
+    def exact_route(self, world: World | ObstacleSet, start_ne) -> np.ndarray | None:
+        """The whole route (K, 2) from ``start_ne`` to the goal when every fence is known and the
+        goal term can give it (`guided`, sensing "known": the visibility graph's shortest path,
+        planning/visibility_index.py), else None — also None when the graph has no route (the
+        caller then steps with cABC as before)."""
+        route = getattr(self.goal_term, "route", None)
+        if self.known is None or self.config.sensing != "known" or route is None:
+            return None
+        self.sync(world)
+        return route(np.asarray(start_ne, dtype=float).reshape(2))
+
     # ---- one step ----------------------------------------------------------------------------
     def region(self, current: np.ndarray) -> np.ndarray:
         """R_k: the square of side ``region_m`` centred on ``current``, clipped to the bounds."""
@@ -239,6 +250,13 @@ class Planner:
         return Step(res.x, False, True, res.phi, res.evaluations, obs.count, dt, note, h_here)
 
 
+def _dedupe(path: np.ndarray) -> np.ndarray:
+    """``path`` (K, 2) without consecutive repeated points."""
+    keep = np.ones(len(path), dtype=bool)
+    keep[1:] = np.any(path[1:] != path[:-1], axis=1)
+    return path[keep]
+
+
 def check_scenario(obstacles: ObstacleSet, start, goal, bounds: Bounds | None = None) -> None:
     """Raise :class:`ScenarioError` for a start or goal inside an (inflated) zone, outside the
     operating area or the bounds, or non-finite."""
@@ -282,9 +300,19 @@ def plan_path(
     goal = np.asarray(goal_ne, dtype=float).reshape(2)
     check_scenario(obstacles, start, goal, bounds)
     t0 = time.perf_counter()
+    planner = Planner(goal, config, bounds)
+    route = planner.exact_route(world, start)
+    if route is not None:  # every fence known: the visibility graph's route (issue 14), checked exactly
+        from companion.planning.visibility_index import ZoneIndex
+
+        route = _dedupe(route)
+        if len(route) < 2:
+            return PlanResult(route, True, 0, 0.0, time.perf_counter() - t0, "goal reached")
+        if bool(ZoneIndex(obstacles).clear(route[:-1], route[1:]).all()):
+            return PlanResult(route, True, len(route) - 1, path_length(route), time.perf_counter() - t0,
+                              "goal reached (the route over the known zones)")
     if check_reachable and not reachable(obstacles, start, goal, bounds):
         return PlanResult(start[None].copy(), False, 0, 0.0, time.perf_counter() - t0, "goal unreachable: no free path connects start and goal")
-    planner = Planner(goal, config, bounds)
     path = [start]
     previous = None
     stats: list[Step] = []

@@ -46,43 +46,35 @@ _PAIR_CHUNK = 200_000  # candidate pairs per batch of the segment test (bounds i
 LARGE_WEIGHT = 1.01
 
 
-class VisibilityIndex:
-    """Nodes, spatial indexes and the lazily expanded edges over one inflated obstacle set.
+class ZoneIndex:
+    """Exact point and segment tests over one inflated obstacle set that look only at the zones
+    near each query (a shapely ``STRtree`` over the zones' grown bounding boxes): the same
+    answers as :class:`~companion.planning.visibility.SegmentTester` and
+    :meth:`ObstacleSet.point_violations`, in time that grows with the zones near the query."""
 
-    ``bounds`` (xmin, ymin, xmax, ymax) or None keeps nodes inside the map. Counters:
-    ``expanded`` nodes whose edges were computed, ``edges_tested`` candidate edges that reached
-    the exact segment test, ``edges`` edges found (all far below V² on a large map)."""
-
-    def __init__(self, obstacles: ObstacleSet, bounds=None, eps_m: float = EPS_M, k_near: int = K_NEAR) -> None:
+    def __init__(self, obstacles: ObstacleSet) -> None:
         self.obstacles = obstacles
-        self.bounds = None if bounds is None else tuple(float(v) for v in bounds)
-        self.k_near = int(k_near)
         m = obstacles.margin_m
         self._nr = len(obstacles.rects)
         bb = obstacles.bboxes()
-        self._grown = bb + np.array([-m, -m, m, m]) if len(bb) else np.zeros((0, 4))
-        self._tree = shapely.STRtree(shapely.box(*self._grown.T)) if len(bb) else None
+        self.grown = bb + np.array([-m, -m, m, m]) if len(bb) else np.zeros((0, 4))
+        self.tree = shapely.STRtree(shapely.box(*self.grown.T)) if len(bb) else None
         self._others_any = obstacles.count > self._nr
-        nodes, prev, nxt = _nodes_with_neighbours(obstacles, eps_m)
-        keep = self._free(nodes) if len(nodes) else np.zeros(0, dtype=bool)
-        self.nodes, self._prev, self._next = nodes[keep], prev[keep], nxt[keep]
-        self._kd = cKDTree(self.nodes) if len(self.nodes) else None
-        self._adj: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-        self._batch: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self.expanded = 0
-        self.edges_tested = 0
-        self.edges = 0
 
-    # ---- exact local tests -------------------------------------------------------------------
-    def _free(self, p: np.ndarray) -> np.ndarray:
-        """(N,) bool: points outside every inflated zone, inside the area and the bounds."""
+    def near(self, lo, hi) -> np.ndarray:
+        """(O,) bool: the zones whose grown box meets the box [lo, hi] (each (2,))."""
+        keep = np.zeros(self.obstacles.count, dtype=bool)
+        if self.tree is not None:
+            keep[self.tree.query(shapely.box(lo[0], lo[1], hi[0], hi[1]))] = True
+        return keep
+
+    def free(self, p: np.ndarray) -> np.ndarray:
+        """(N,) bool: points (N, 2) outside every inflated zone and inside the area."""
+        p = np.asarray(p, dtype=float).reshape(-1, 2)
         ok = np.ones(len(p), dtype=bool)
-        if self.bounds is not None:
-            b = self.bounds
-            ok &= (p[:, 0] >= b[0]) & (p[:, 0] <= b[2]) & (p[:, 1] >= b[1]) & (p[:, 1] <= b[3])
         o = self.obstacles
-        if self._tree is not None:
-            pi, oi = self._tree.query(shapely.points(p))
+        if self.tree is not None and len(p):
+            pi, oi = self.tree.query(shapely.points(p))
             rect = oi < self._nr
             if rect.any():
                 r = o.rects[oi[rect]]
@@ -97,9 +89,8 @@ class VisibilityIndex:
                 ok[pi[rect][hit]] = False
             if (~rect).any():
                 idx = np.unique(pi[~rect])
-                sub = self._subset(np.unique(oi[~rect]))
-                ok[idx] &= sub.point_violations(p[idx]) == 0
-        if o.has_inclusion:
+                ok[idx] &= self._subset(np.unique(oi[~rect])).point_violations(p[idx]) == 0
+        if o.has_inclusion and len(p):
             ok &= ~o.outside_area(p)
         return ok
 
@@ -118,9 +109,9 @@ class VisibilityIndex:
         if n == 0:
             return ok
         o = self.obstacles
-        if self._tree is not None:
+        if self.tree is not None:
             lines = shapely.linestrings(np.stack([a, b], axis=1))
-            si, oi = self._tree.query(lines, predicate="intersects")  # GEOS: exact line–box test
+            si, oi = self.tree.query(lines, predicate="intersects")  # GEOS: exact line–box test
             rect = oi < self._nr
             if rect.any():
                 hit = rect_pair_hits(a[si[rect]], b[si[rect]], o.rects[oi[rect]], o.margin_m)
@@ -136,9 +127,41 @@ class VisibilityIndex:
                 ok[idx] = ~o.segments_leave_area(a[idx], b[idx])
         return ok
 
+
+class VisibilityIndex:
+    """Nodes, spatial indexes and the lazily expanded edges over one inflated obstacle set.
+
+    ``bounds`` (xmin, ymin, xmax, ymax) or None keeps nodes inside the map. Counters:
+    ``expanded`` nodes whose edges were computed, ``edges_tested`` candidate edges that reached
+    the exact segment test, ``edges`` edges found (all far below V² on a large map)."""
+
+    def __init__(self, obstacles: ObstacleSet, bounds=None, eps_m: float = EPS_M, k_near: int = K_NEAR) -> None:
+        self.obstacles = obstacles
+        self.bounds = None if bounds is None else tuple(float(v) for v in bounds)
+        self.k_near = int(k_near)
+        self.zones = ZoneIndex(obstacles)
+        nodes, prev, nxt = _nodes_with_neighbours(obstacles, eps_m)
+        keep = self.free(nodes) if len(nodes) else np.zeros(0, dtype=bool)
+        self.nodes, self._prev, self._next = nodes[keep], prev[keep], nxt[keep]
+        self._kd = cKDTree(self.nodes) if len(self.nodes) else None
+        self._adj: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._batch: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.expanded = 0
+        self.edges_tested = 0
+        self.edges = 0
+
+    def clear(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """:meth:`ZoneIndex.clear` (the bounds are not checked: nodes are inside them)."""
+        return self.zones.clear(a, b)
+
     def free(self, p: np.ndarray) -> np.ndarray:
-        """(N,) bool: points (N, 2) outside every inflated zone and inside the area/bounds."""
-        return self._free(np.asarray(p, dtype=float).reshape(-1, 2))
+        """(N,) bool: points (N, 2) outside every inflated zone and inside the area and bounds."""
+        p = np.asarray(p, dtype=float).reshape(-1, 2)
+        ok = self.zones.free(p)
+        if self.bounds is not None:
+            b = self.bounds
+            ok &= (p[:, 0] >= b[0]) & (p[:, 0] <= b[2]) & (p[:, 1] >= b[1]) & (p[:, 1] <= b[3])
+        return ok
 
     # ---- the lazy graph ----------------------------------------------------------------------
     def neighbours(self, u: int) -> tuple[np.ndarray, np.ndarray]:

@@ -188,12 +188,15 @@ def test_plan_command_shortcut_default_and_sensing(tmp_path):
 
     m2 = str(ROOT / "geofences" / "map2.json")
     counts = {}
-    for extra in ([], ["--no-shortcut"]):
-        out = tmp_path / f"m{len(extra)}.plan"
-        r = CliRunner().invoke(app, ["plan", m2, "--profile", "guided", "--sensing", "known", "--margin", "2", "--out", str(out), *extra])
-        assert r.exit_code == 0, r.output
-        counts[bool(extra)] = len(load_mission(out).waypoints_ne)
-    assert counts[False] <= 6 < counts[True]
+    for sensing in ("region", "known"):
+        for extra in ([], ["--no-shortcut"]):
+            out = tmp_path / f"m{sensing}{len(extra)}.plan"
+            r = CliRunner().invoke(app, ["plan", m2, "--profile", "guided", "--sensing", sensing, "--margin", "2", "--out", str(out), *extra])
+            assert r.exit_code == 0, r.output
+            counts[sensing, bool(extra)] = len(load_mission(out).waypoints_ne)
+    assert counts["region", False] <= 6 < counts["region", True]  # cABC steps, then the shortcut
+    # every fence known: the visibility graph's route (issue 14), already taut; the shortcut keeps it
+    assert counts["known", False] <= counts["known", True] <= 6
     r = CliRunner().invoke(app, ["plan", str(ROOT / "geofences" / "map1.json"), "--format", "json", "--max-steps", "5"])
     assert r.exit_code in (0, 1)
     import json
