@@ -135,19 +135,43 @@ class CostToGo:
         length, path = self.index.route(start, self.goal, known=self._routes if self.sparse else None)
         return path if math.isfinite(length) else None
 
+    def _sparse_best(self, p: np.ndarray) -> tuple[float, int]:
+        """(h, position in the cache's arrays of the first node, -1: straight to the goal or
+        none) at one point (2,) from the cached route nodes: nodes tried in the order of
+        |p − n| + D(n), eight at a time, so the first one seen gives the minimum — after the 16
+        nearest, whose best seen is taken (along a route that is the next node)."""
+        idx = self.index
+        if bool(idx.clear(p, self.goal[None])[0]):
+            return float(np.hypot(*(p - self.goal))), -1
+        ids, dist = self._routes.arrays()
+        if not len(ids):
+            return math.inf, -1
+        nodes = idx.nodes[ids]
+        near = np.hypot(*(nodes - p).T)
+        lb = near + dist
+        # the nearest nodes first (short segments: cheap; along a route the next node is one of
+        # them), the best of those seen; only if none is seen, the rest by their lower bound
+        first = np.argsort(near, kind="stable")[:16]
+        ok = idx.clear(p, nodes[first])
+        if ok.any():
+            j = int(first[ok][int(np.argmin(lb[first[ok]]))])
+            return float(lb[j]), j
+        order = np.argsort(lb, kind="stable")
+        for k in range(0, len(order), 8):
+            chunk = order[k:k + 8]
+            ok = idx.clear(p, nodes[chunk])
+            if ok.any():
+                j = int(chunk[int(np.argmax(ok))])
+                return float(lb[j]), j
+        return math.inf, -1
+
     def _sparse_cost(self, x: np.ndarray, search: bool) -> np.ndarray:
-        """h at points (N, 2) from the cached route nodes (``search``: a point that sees none of
-        them gets a route of its own first)."""
+        """h at points (N, 2) from the cached route nodes (``search``: a free point that sees
+        none of them gets a route of its own first, which the cache then holds)."""
         idx = self.index
         out = np.full(len(x), np.inf)
         for i, p in enumerate(x):
-            ids, dist = self._routes.arrays()
-            if len(ids):
-                ok = idx.clear(p, idx.nodes[ids])
-                direct = idx.clear(p, self.goal[None])[0]
-                vals = np.where(ok, np.hypot(*(idx.nodes[ids] - p).T) + dist, np.inf)
-                best = float(vals.min()) if len(vals) else math.inf
-                out[i] = min(best, float(np.hypot(*(p - self.goal)))) if direct else best
+            out[i] = self._sparse_best(p)[0]
             if not math.isfinite(out[i]) and search and bool(idx.free(p[None])[0]):
                 length, _ = idx.route(p, self.goal, known=self._routes)
                 out[i] = length
@@ -183,9 +207,6 @@ class CostToGo:
         if self._known is None:
             return
         box = np.asarray(box, dtype=float)
-        if self.sparse:
-            self._prepare_sparse(box, region_m)
-            return
         side = float(region_m) if region_m else float(max(box[2] - box[0], box[3] - box[1]))
         step = side / _CELLS
         if self.bounds is not None:
@@ -202,13 +223,22 @@ class CostToGo:
         span = np.array([gx[0], gy[0], gx[-1], gy[-1]])
         centre = 0.5 * (span[:2] + span[2:])
         radius = 0.5 * float(math.hypot(span[2] - span[0], span[3] - span[1]))
-        subset = self.graph.relevant(centre, radius)
-        used = self.graph.nodes[subset]
-        lo = np.minimum(span[:2], used.min(axis=0)) if len(used) else span[:2]
-        hi = np.maximum(span[2:], used.max(axis=0)) if len(used) else span[2:]
-        tester = self.graph.local_tester(lo, hi)
+        if self.sparse:  # the route cache's nodes near here, a tester over the zones near them
+            graph = self._sparse_graph(box, span, region_m)
+            if graph is None:
+                self._local = (None,)
+                return
+            subset = np.arange(len(graph.nodes))
+            tester = graph.tester
+        else:
+            graph = self.graph
+            subset = graph.relevant(centre, radius)
+            used = graph.nodes[subset]
+            lo = np.minimum(span[:2], used.min(axis=0)) if len(used) else span[:2]
+            hi = np.maximum(span[2:], used.max(axis=0)) if len(used) else span[2:]
+            tester = graph.local_tester(lo, hi)
         pts = np.stack(np.meshgrid(gx, gy, indexing="ij"), -1).reshape(-1, 2)
-        if self.bounds is not None:
+        if self.bounds is not None and not self.sparse:  # sparse: the nodes change per step, no reuse
             cache = self._cache.get(step)
             if cache is None:
                 b = np.asarray(self.bounds, dtype=float)
@@ -230,19 +260,20 @@ class CostToGo:
             free = np.ones(int(todo.sum()), dtype=bool) if local is None else local.point_violations(pts[todo]) == 0
             v = np.full(int(todo.sum()), np.inf)
             if free.any():
-                v[free] = self.graph.cost(pts[todo][free], subset, tester=tester)
+                v[free] = graph.cost(pts[todo][free], subset, tester=tester)
             vals[todo] = v
             if cache is not None:
                 sub = cache[np.ix_(ii, jj)].ravel()
                 sub[todo] = v
                 cache[np.ix_(ii, jj)] = sub.reshape(len(ii), len(jj))
         vals = _extend(vals.reshape(len(gx), len(gy)), float(gx[1] - gx[0]), float(gy[1] - gy[0]))
-        self._grid = (span, gx, gy, vals, subset, tester)
+        self._grid = (span, gx, gy, vals, subset, tester, graph)
 
-    def _prepare_sparse(self, box: np.ndarray, region_m: float | None) -> None:
-        """The region's h from the route cache: a route from the region's centre when no cached
-        node is seen from there, then the cached nodes that can matter in the box (the rule of
-        :meth:`GoalGraph.relevant`) and a tester over the zones near them and the box."""
+    def _sparse_graph(self, box: np.ndarray, span: np.ndarray, region_m: float | None) -> GoalGraph | None:
+        """The region's graph from the route cache: a route from the region's centre when no
+        cached node is seen from there, then the cached nodes that can matter in the box and a
+        tester over only the zones near them and the lattice ``span`` (exact for the segments from
+        the lattice and the candidates, which stay inside it). None: no route from here."""
         centre = 0.5 * (box[:2] + box[2:])
         side = float(region_m) if region_m else float(max(box[2] - box[0], box[3] - box[1]))
         if self.bounds is not None:  # the box is clipped to the bounds: its centre may be off the agent
@@ -251,38 +282,47 @@ class CostToGo:
             centre = np.where(box[:2] <= b[:2] + 1e-9, box[2:] - half, centre)
             centre = np.where(box[2:] >= b[2:] - 1e-9, box[:2] + half, centre)
             centre = np.clip(centre, box[:2], box[2:])
-        h0 = float(self._sparse_cost(centre[None], search=True)[0])
+        h0, first = self._sparse_best(centre)
+        if not math.isfinite(h0):  # no cached node seen from here: a route of its own
+            h0 = float(self._sparse_cost(centre[None], search=True)[0])
+            h0, first = self._sparse_best(centre) if math.isfinite(h0) else (h0, -1)
         ids, dist = self._routes.arrays()
-        if not len(ids) or not math.isfinite(h0):
-            self._local = (None,)
-            return
+        if not math.isfinite(h0):
+            return None
         idx = self.index
         nodes = idx.nodes[ids]
-        radius = 0.5 * math.hypot(box[2] - box[0], box[3] - box[1])
-        keep = np.hypot(*(nodes - centre).T) + dist <= h0 + 2.0 * radius + 1e-9
-        nodes, dist = nodes[keep], dist[keep]
-        lo = np.minimum(box[:2], nodes.min(axis=0))
-        hi = np.maximum(box[2:], nodes.max(axis=0))
-        local = self._known.subset(idx.zones.near(lo, hi))
-        g = GoalGraph(self.goal, np.vstack([self.goal[None], nodes]), np.concatenate([[0.0], dist]), SegmentTester(local))
-        self._local = (g,)
+        lo, hi = np.minimum(box[:2], span[:2]), np.maximum(box[2:], span[2:])
+        radius = 0.5 * math.hypot(hi[0] - lo[0], hi[1] - lo[1])
+        # the nodes a route from the box can start at: the centre's first node and those near the
+        # box (GoalGraph.relevant's rule alone keeps every node of a straight route ahead)
+        near = np.hypot(*(nodes - centre).T)
+        close = near <= 4.0 * radius
+        keep = close & (near + dist <= h0 + 2.0 * radius + 1e-9)
+        if first >= 0:
+            keep[first] = True
+        near_nodes = nodes[keep & close]
+        if len(near_nodes):
+            lo, hi = np.minimum(lo, near_nodes.min(axis=0)), np.maximum(hi, near_nodes.max(axis=0))
+        zones = idx.zones.near(lo, hi)  # exact for segments inside [lo, hi]
+        for n in nodes[keep & ~close]:  # and for segments from the box to a far node
+            zones |= idx.zones.near_segment(centre, n, radius)
+        return GoalGraph(self.goal, np.vstack([self.goal[None], nodes[keep]]), np.concatenate([[0.0], dist[keep]]),
+                         SegmentTester(self._known.subset(zones)))
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         """h at candidates (N, 2) inside the prepared box; unreachable points get a large finite
         value (so Deb's rules and the fitness stay well defined)."""
         if self._known is None:
             return f1_goal_distance(x, self.goal)
-        if self._local is not None:
-            g = self._local[0]
-            h = g.cost(x) if g is not None else np.full(len(x), np.inf)
-            return np.where(np.isfinite(h), h, UNREACHED_PENALTY_M + f1_goal_distance(x, self.goal))
-        if self.sparse:
+        if self._local is not None:  # sparse, and no route from the region: the large finite value
+            return UNREACHED_PENALTY_M + f1_goal_distance(x, self.goal)
+        if self.sparse and self._grid is None:
             h = self._sparse_cost(np.asarray(x, dtype=float).reshape(-1, 2), search=False)
             return np.where(np.isfinite(h), h, UNREACHED_PENALTY_M + f1_goal_distance(x, self.goal))
         if self._grid is None:
             h = self.graph.cost(x)
             return np.where(np.isfinite(h), h, UNREACHED_PENALTY_M + f1_goal_distance(x, self.goal))
-        box, gx, gy, vals, subset, tester = self._grid
+        box, gx, gy, vals, subset, tester, graph = self._grid
         nx, ny = len(gx) - 1, len(gy) - 1
         fx = np.clip((x[:, 0] - box[0]) * (nx / max(box[2] - box[0], 1e-12)), 0.0, nx)
         fy = np.clip((x[:, 1] - box[1]) * (ny / max(box[3] - box[1], 1e-12)), 0.0, ny)
@@ -297,7 +337,7 @@ class CostToGo:
             h = a + (v01 + (v11 - v01) * tx - a) * ty
         bad = ~np.isfinite(h)
         if bad.any():
-            h[bad] = self.graph.cost(x[bad], subset, tester=tester)
+            h[bad] = graph.cost(x[bad], subset, tester=tester)
             still = ~np.isfinite(h)
             if still.any():
                 h[still] = UNREACHED_PENALTY_M + f1_goal_distance(x[still], self.goal)

@@ -8,8 +8,10 @@ convex corner on the circumscribed margin arc, ``eps`` outside), the same exact 
 the same bitangent rule — searched by A* from a start point, where a node's edges are found
 only when the search reaches it:
 
-- candidates: the node's :data:`K_NEAR` nearest nodes (a scipy ``cKDTree``) and the goal;
-  with V ≤ K_NEAR nodes that is every node, so the graph is exactly the dense one;
+- up to :data:`BATCH_NODES` nodes every edge is found in one vectorised batch and a dense
+  Dijkstra stops at the goal (exactly the dense graph's optimum, a few milliseconds);
+- above, A* where a node's candidates are its :data:`K_NEAR` nearest nodes (a scipy
+  ``cKDTree``, imported only then) and the goal when it is as near;
 - bitangent pruning at both ends, then the segment test against only the zones whose grown
   bounding box meets the segment's (a shapely ``STRtree`` over the zones' grown boxes).
 
@@ -30,7 +32,6 @@ import math
 
 import numpy as np
 import shapely
-from scipy.spatial import cKDTree
 
 from companion.geo.obstacles import ObstacleSet
 from companion.planning.visibility import EPS_M, _nodes_with_neighbours, _tangent, rect_pair_hits
@@ -60,12 +61,53 @@ class ZoneIndex:
         self.grown = bb + np.array([-m, -m, m, m]) if len(bb) else np.zeros((0, 4))
         self.tree = shapely.STRtree(shapely.box(*self.grown.T)) if len(bb) else None
         self._others_any = obstacles.count > self._nr
+        #: segments are tested in pieces this long (4 × the median grown zone's larger side)
+        self.piece_m = float(4.0 * np.median(np.maximum(self.grown[:, 2] - self.grown[:, 0],
+                                                         self.grown[:, 3] - self.grown[:, 1]))) if len(bb) else 1.0
+        self.piece_m = max(self.piece_m, 1e-3)
+
+    def _pairs(self, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(segment, zone) index pairs whose boxes meet: each segment (N) is cut into pieces of
+        at most :attr:`piece_m`, so a long segment costs its length, not the zones under its
+        bounding box (a 5 km diagonal's box covers half the map)."""
+        d = b - a
+        k = np.maximum(np.ceil(np.hypot(d[:, 0], d[:, 1]) / self.piece_m), 1).astype(np.intp)
+        if int(k.max()) == 1:
+            lo, hi = np.minimum(a, b), np.maximum(a, b)
+            return self.tree.query(shapely.box(lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1]))
+        seg = np.repeat(np.arange(len(a)), k)
+        first = np.repeat(np.cumsum(k) - k, k)
+        j = np.arange(len(seg)) - first
+        kk = k[seg].astype(float)
+        p0 = a[seg] + d[seg] * (j / kk)[:, None]
+        p1 = a[seg] + d[seg] * ((j + 1) / kk)[:, None]
+        lo, hi = np.minimum(p0, p1), np.maximum(p0, p1)
+        pi, oi = self.tree.query(shapely.box(lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1]))
+        key = np.unique(seg[pi] * np.int64(self.obstacles.count) + oi)
+        return (key // self.obstacles.count).astype(np.intp), (key % self.obstacles.count).astype(np.intp)
 
     def near(self, lo, hi) -> np.ndarray:
         """(O,) bool: the zones whose grown box meets the box [lo, hi] (each (2,))."""
         keep = np.zeros(self.obstacles.count, dtype=bool)
         if self.tree is not None:
             keep[self.tree.query(shapely.box(lo[0], lo[1], hi[0], hi[1]))] = True
+        return keep
+
+    def near_segment(self, a: np.ndarray, b: np.ndarray, pad_m: float) -> np.ndarray:
+        """(O,) bool: the zones whose grown box comes within ``pad_m`` (box distance) of the
+        segment a–b (each (2,)): every segment from a point within ``pad_m`` of a to b meets
+        only these (it stays within ``pad_m`` of a–b)."""
+        keep = np.zeros(self.obstacles.count, dtype=bool)
+        if self.tree is None:
+            return keep
+        a = np.asarray(a, dtype=float)
+        d = np.asarray(b, dtype=float) - a
+        k = max(int(math.ceil(math.hypot(d[0], d[1]) / max(self.piece_m, pad_m))), 1)
+        t = np.arange(k + 1) / k
+        p = a + t[:, None] * d
+        lo = np.minimum(p[:-1], p[1:]) - pad_m
+        hi = np.maximum(p[:-1], p[1:]) + pad_m
+        keep[self.tree.query(shapely.box(lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1]))[1]] = True
         return keep
 
     def free(self, p: np.ndarray) -> np.ndarray:
@@ -110,8 +152,7 @@ class ZoneIndex:
             return ok
         o = self.obstacles
         if self.tree is not None:
-            lines = shapely.linestrings(np.stack([a, b], axis=1))
-            si, oi = self.tree.query(lines, predicate="intersects")  # GEOS: exact line–box test
+            si, oi = self._pairs(a, b)
             rect = oi < self._nr
             if rect.any():
                 hit = rect_pair_hits(a[si[rect]], b[si[rect]], o.rects[oi[rect]], o.margin_m)
@@ -143,7 +184,11 @@ class VisibilityIndex:
         nodes, prev, nxt = _nodes_with_neighbours(obstacles, eps_m)
         keep = self.free(nodes) if len(nodes) else np.zeros(0, dtype=bool)
         self.nodes, self._prev, self._next = nodes[keep], prev[keep], nxt[keep]
-        self._kd = cKDTree(self.nodes) if len(self.nodes) else None
+        self._kd = None
+        if len(self.nodes) > self.k_near:  # a k-nearest query is needed (scipy imported only then)
+            from scipy.spatial import cKDTree
+
+            self._kd = cKDTree(self.nodes)
         self._adj: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._batch: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self.expanded = 0
@@ -302,9 +347,6 @@ class VisibilityIndex:
         return t
 
     def _route_batch(self, start: np.ndarray, goal: np.ndarray) -> tuple[float, np.ndarray | None]:
-        from scipy.sparse import coo_matrix
-        from scipy.sparse.csgraph import dijkstra
-
         v = len(self.nodes)
         i, j, d = self.all_edges()
         tester = self._tester()
@@ -313,20 +355,19 @@ class VisibilityIndex:
         ends = np.arange(v + 1)  # every node and the start, to the goal
         okg = tester.clear(pts[ends], np.broadcast_to(goal, (v + 1, 2)))
         oks = tester.clear(np.broadcast_to(start, (v, 2)), self.nodes)
+        w = np.full((v + 2, v + 2), np.inf)
+        w[i, j] = w[j, i] = d
         si = np.flatnonzero(oks)
+        w[S, si] = w[si, S] = np.hypot(*(self.nodes[si] - start).T)
         gi = ends[okg]
-        rows = np.concatenate([i, np.full(len(si), S), gi])
-        cols = np.concatenate([j, si, np.full(len(gi), G)])
-        w = np.concatenate([d, np.hypot(*(self.nodes[si] - start).T), np.hypot(*(pts[gi] - goal).T)])
-        w = np.maximum(w, 1e-12)  # a zero weight would read as no edge
-        mat = coo_matrix((w, (rows, cols)), shape=(v + 2, v + 2)).tocsr()
-        dist, pred = dijkstra(mat, directed=False, indices=S, return_predecessors=True)
-        if not np.isfinite(dist[G]):
+        w[gi, G] = w[G, gi] = np.hypot(*(pts[gi] - goal).T)
+        dist, pred = _dijkstra_to(w, S, G)
+        if not np.isfinite(dist):
             return math.inf, None
         chain = [G]
         while chain[-1] != S:
             chain.append(int(pred[chain[-1]]))
-        return float(dist[G]), pts[chain[::-1]]
+        return float(dist), pts[chain[::-1]]
 
     def _build_path(self, parent, joined, S, G, start, goal, known, total):
         chain = [G]
@@ -349,6 +390,27 @@ class VisibilityIndex:
                 if r < known.dist.get(i, math.inf):
                     known.dist[i], known.next[i] = float(r), nxt
         return path
+
+
+def _dijkstra_to(w: np.ndarray, source: int, target: int) -> tuple[float, np.ndarray]:
+    """Dijkstra over a dense symmetric weight matrix (V, V) (``inf``: no edge) from ``source``,
+    stopped when ``target`` is settled: (its distance, predecessors (V,))."""
+    v = len(w)
+    dist = np.full(v, np.inf)
+    dist[source] = 0.0
+    pred = np.full(v, -1, dtype=np.intp)
+    done = np.zeros(v, dtype=bool)
+    for _ in range(v):
+        cand = np.where(done, np.inf, dist)
+        u = int(np.argmin(cand))
+        if not np.isfinite(cand[u]) or u == target:
+            break
+        done[u] = True
+        alt = dist[u] + w[u]
+        better = alt < dist
+        dist[better] = alt[better]
+        pred[better] = u
+    return float(dist[target]), pred
 
 
 class RouteCache:
