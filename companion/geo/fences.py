@@ -11,6 +11,7 @@ another origin (the vehicle's EKF origin in flight).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, replace
 from typing import Literal
@@ -47,19 +48,23 @@ class Zone:
         v.setflags(write=False)
         object.__setattr__(self, "vertices_ne", v)
 
-    @property
+    @functools.cached_property
     def is_axis_rect(self) -> bool:
         """True for a 4-vertex polygon whose edges are all parallel to the axes within
         ``AXIS_RECT_TOL_M``. Such a zone is treated as its bounding box, which contains it (never
         smaller than the zone): a rectangle drawn in the local frame and re-projected onto the
-        vehicle's origin turns by ~1e-7 rad, and should stay on the fast rectangle path."""
+        vehicle's origin turns by ~1e-7 rad, and should stay on the fast rectangle path.
+        (Plain floats, computed once: a 100 000-zone file asks it of every zone.)"""
         if self.kind != "polygon" or len(self.vertices_ne) != 4:
             return False
-        v = self.vertices_ne
-        d = np.roll(v, -1, axis=0) - v
-        return bool(np.all(np.min(np.abs(d), axis=1) <= AXIS_RECT_TOL_M)) and bool(
-            np.all(np.abs(d[:, 0]) + np.abs(d[:, 1]) > 10 * AXIS_RECT_TOL_M)
-        )
+        v = self.vertices_ne.tolist()
+        tol = AXIS_RECT_TOL_M
+        for k in range(4):
+            (x0, y0), (x1, y1) = v[k], v[(k + 1) % 4]
+            dx, dy = abs(x1 - x0), abs(y1 - y0)
+            if not (math.isfinite(dx) and math.isfinite(dy)) or min(dx, dy) > tol or dx + dy <= 10 * tol:
+                return False
+        return True
 
     def bbox(self) -> tuple[float, float, float, float]:
         """(xmin, ymin, xmax, ymax) in metres."""
@@ -68,6 +73,9 @@ class Zone:
             r = self.radius_m
             return (float(c[0] - r), float(c[1] - r), float(c[0] + r), float(c[1] + r))
         v = self.vertices_ne
+        if len(v) <= 16:  # plain floats: numpy's per-call cost dominates on a few vertices
+            xs, ys = v[:, 0].tolist(), v[:, 1].tolist()
+            return (min(xs), min(ys), max(xs), max(ys))
         return (float(v[:, 0].min()), float(v[:, 1].min()), float(v[:, 0].max()), float(v[:, 1].max()))
 
     def to_shapely(self):
@@ -190,6 +198,32 @@ class FenceSet:
             float(b[:, 2].max() + pad_m),
             float(b[:, 3].max() + pad_m),
         )
+
+
+def sound_rings(rings: np.ndarray) -> np.ndarray:
+    """(Z,) bool over open rings (Z, V, 2) of one vertex count V >= 3: True where
+    :meth:`Zone.problem` of the polygon is surely None — finite coordinates, no two vertices
+    within 1 mm of each other (so :func:`open_ring` keeps every one, and there are V distinct
+    ones), not all on one line (RMS off the best-fit line > 1 mm), and a valid (simple) ring of
+    non-zero area (shapely, vectorised). False means "ask :meth:`Zone.problem`", not "bad"."""
+    import shapely
+
+    r = np.asarray(rings, dtype=float)
+    z, v = r.shape[0], r.shape[1]
+    ok = np.all(np.isfinite(r), axis=(1, 2))
+    if v < 3 or not ok.any():
+        return np.zeros(z, dtype=bool) if v < 3 else ok
+    r = np.where(ok[:, None, None], r, 0.0)
+    gap = np.max(np.abs(r[:, :, None, :] - r[:, None, :, :]), axis=3)  # (Z, V, V) Chebyshev distances
+    gap[:, np.arange(v), np.arange(v)] = np.inf
+    ok &= gap.min(axis=(1, 2)) > 1e-3
+    centred = r - r.mean(axis=1, keepdims=True)
+    ok &= np.linalg.svd(centred, compute_uv=False)[:, -1] / math.sqrt(v) > 1e-3
+    polys = shapely.polygons(r)
+    ok &= shapely.is_valid(polys)
+    scale = np.maximum(np.ptp(r[:, :, 0], axis=1), np.ptp(r[:, :, 1], axis=1))
+    ok &= shapely.area(polys) > 1e-12 * np.maximum(scale, 1e-9) ** 2
+    return ok
 
 
 def _reproject_bounds(b, src: LocalFrame, dst: LocalFrame):

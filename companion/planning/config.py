@@ -26,8 +26,10 @@ MAX_BEES = 10_000
 MAX_ITERS = 10_000
 MAX_STEPS = 100_000
 #: Most zones (exclusion + inclusion) the planner takes: each step scans every obstacle, so more
-#: than this plans for minutes (measured: 100 000 rectangles ≈ 1 s per step).
-MAX_OBSTACLES = 10_000
+#: than this is refused (it is also the fence files' limit, geo/formats/_common.py MAX_ZONES). Issue 14:
+#: the `guided` known-fence plan over 10 000 rectangles takes ~1 s (a sparse graph); the
+#: `paper`/`safe` step still scans every zone (~2.5 ms per step at 10 000, ~25 ms at 100 000).
+MAX_OBSTACLES = 100_000
 
 
 @dataclass(frozen=True, slots=True)

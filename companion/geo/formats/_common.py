@@ -244,6 +244,47 @@ def zone_to_local(path: str, gz: GeoZone, frame: LocalFrame) -> Zone:
     return zone
 
 
+def zones_to_local(path: str, zones: list[GeoZone], frame: LocalFrame) -> tuple[Zone, ...]:
+    """Every zone of a file -> validated local Zones, in file order, as :func:`zone_to_local`
+    would make them one by one — but fast for many (issue 14: 100 000 zones load in seconds):
+    all vertices are projected in one call, and polygons with the same vertex count whose
+    rings are plain (finite, no repeated vertex but the closing one) are validated together
+    (:func:`~companion.geo.fences.sound_rings`); any other zone, and any that fails there, goes
+    through :func:`zone_to_local`, which names the problem."""
+    if len(zones) < 64:
+        return tuple(zone_to_local(path, z, frame) for z in zones)
+    lat = [np.asarray(z.lat, dtype=float).reshape(-1) for z in zones]
+    lon = [np.asarray(z.lon, dtype=float).reshape(-1) for z in zones]
+    counts = np.array([len(a) for a in lat])
+    if len(counts) and int(counts.min()) == 0 or any(len(a) != len(b) for a, b in zip(lat, lon)):
+        return tuple(zone_to_local(path, z, frame) for z in zones)
+    ne_all = frame.to_local(np.concatenate(lat), np.concatenate(lon)).reshape(-1, 2)
+    ne = np.split(ne_all, np.cumsum(counts)[:-1])
+    out: list[Zone | None] = [None] * len(zones)
+    groups: dict[int, list[int]] = {}
+    for i, z in enumerate(zones):
+        if z.kind == "polygon" and z.role in ("exclusion", "inclusion") and counts[i] >= 4:
+            groups.setdefault(int(counts[i]), []).append(i)
+    from companion.geo.fences import sound_rings
+
+    for n, idx in groups.items():
+        v = np.stack([ne[i] for i in idx])  # (Z, n, 2), rings as read
+        closed = np.max(np.abs(v[:, -1] - v[:, 0]), axis=1) <= 1e-3
+        if not closed.all():
+            keep = np.flatnonzero(closed)
+            idx = [idx[k] for k in keep]
+            v = v[keep]
+        if not idx:
+            continue
+        ring = v[:, :-1]  # the open ring: what open_ring gives when no other vertex repeats
+        ok = sound_rings(ring)
+        for k in np.flatnonzero(ok):
+            i = idx[int(k)]
+            gz = zones[i]
+            out[i] = Zone(cast(Role, gz.role), "polygon", ring[k], name=gz.name)
+    return tuple(z if z is not None else zone_to_local(path, zones[i], frame) for i, z in enumerate(out))
+
+
 def to_fenceset(doc: GeoDoc, origin: LocalFrame | None) -> FenceSet:
     """Project a geodetic document onto the local NED frame at the chosen origin."""
     check_zone_count(doc.path, len(doc.zones))
@@ -251,7 +292,7 @@ def to_fenceset(doc: GeoDoc, origin: LocalFrame | None) -> FenceSet:
     if origin is None:
         log.info("%s: local origin %s (%.7f, %.7f, %.1f m)", doc.path, doc.home_kind or "from content",
                  frame.lat_deg, frame.lon_deg, frame.alt_m)
-    zones = tuple(zone_to_local(doc.path, z, frame) for z in doc.zones)
+    zones = zones_to_local(doc.path, doc.zones, frame)
 
     def pt(p):
         return None if p is None else frame.to_local(np.array([p[0]]), np.array([p[1]]))[0]
