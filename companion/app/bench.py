@@ -15,7 +15,9 @@ OWN_OPTIONS = {"soak": ("--flights", "--seed", "--jobs", "--json", "--speedup", 
                "fuzz": ("--packets", "--seed", "--target", "--json", "--speedup", "--rate", "--ports", "--max-time"),
                "sensed": ("--maps", "--seed", "--jobs", "--json", "--speedup"),
                "fleet": ("--maps", "--seed", "--json", "--speedup"),
-               "fleet-scale": ("--vehicles", "--seed", "--json", "--speedup")}
+               "fleet-scale": ("--vehicles", "--seed", "--json", "--speedup"),
+               "known": ("--maps", "--seed", "--json"),
+               "scale": ("--seed", "--json")}
 FUZZ_TARGETS = ("sim", "fly", "both")
 
 
@@ -75,7 +77,9 @@ def bench(
     the benchmark suite (success, safety, path ratio to the optimum, plan time per family). `soak` flies N
     randomized faulty loopback flights; `fuzz` sends hostile traffic at the mock vehicle and a flying companion;
     `sensed` flies suite maps with every obstacle unmapped (found by the vehicle's sensors, nothing known in advance);
-    `fleet` flies the shipped and random fleet scenarios, `fleet-scale` 2..20 vehicles (setpoint streams, planning, CPU).
+    `fleet` flies the shipped and random fleet scenarios, `fleet-scale` 2..20 vehicles (setpoint streams, planning, CPU);
+    `known` plans suite maps with every fence known against the exact optimum (the route and the old cABC steps side by side),
+    `scale` plans maps of 20 to 10 000 zones (plan time, peak memory, flight step, fitted exponents).
 
     soak/fuzz/sensed exit 0 when nothing crashed, hung, hid a breach or changed target; 1 otherwise; 2 on bad input."""
     from companion.app.output import error
@@ -94,6 +98,8 @@ def bench(
             return _sensed(maps, seed, jobs, json_out, speedup)
         if what in ("fleet", "fleet-scale"):
             return _fleet(what, maps, vehicles, seed, json_out, speedup)
+        if what in ("known", "scale"):
+            return _known_or_scale(what, quick, maps, seed, json_out)
         if what == "soak":
             from companion.bench import run_soak_bench
 
@@ -136,6 +142,23 @@ def _sensed(maps: str | None, seed: str | None, jobs: str | None, json_out: str 
 
         check_output_path(json_out, "--json")
     return sensed.run_sensed_bench(n, j, sp, sd, json_out)
+
+
+def _known_or_scale(what: str, quick: bool, maps: str | None, seed: str | None, json_out: str | None) -> int:
+    """``beeline bench known`` / ``scale``: options checked (one line naming the option), then the plans."""
+    sd = bench_int(seed, defaults.SEED, "--seed", 0, 2**31 - 1)
+    if json_out is not None:
+        from companion.fileio import check_output_path
+
+        check_output_path(json_out, "--json")
+    if what == "known":
+        from companion.suite import known_bench
+
+        n = bench_int(maps, 22 if quick else known_bench.DEFAULT_MAPS, "--maps", 1, 210)
+        return known_bench.run_known_bench(n, sd, json_out)
+    from companion.suite import scale_bench
+
+    return scale_bench.run_scale_bench(scale_bench.QUICK_ZONES if quick else scale_bench.ZONES, sd, json_out)
 
 
 def _fleet(what: str, maps: str | None, vehicles: str | None, seed: str | None, json_out: str | None,

@@ -177,7 +177,8 @@ ExperimentOut = Annotated[str, typer.Option(help="Output folder for Markdown, CS
 Quick = Annotated[bool, typer.Option(help="A small version (few runs) for a smoke test.")]
 
 # ---------------------------------------------------------------- bench (numbers as text, checked by the command)
-BenchWhat = Annotated[str, typer.Argument(help="all, step, path, experiments, suite, sensed, soak, fuzz, fleet or fleet-scale.")]
+BenchWhat = Annotated[str, typer.Argument(
+    help="all, step, path, experiments, suite, sensed, soak, fuzz, fleet, fleet-scale, known or scale.")]
 BenchQuick = Annotated[bool, typer.Option(help="Fewer repetitions (suite: 22 maps instead of 210).")]
 BenchProfile = Annotated[Optional[str], typer.Option(
     help="suite: only this profile (paper, safe, memory, guided; default all).")]
@@ -194,10 +195,12 @@ Jobs = Annotated[Optional[str], typer.Option(
 BenchVehicles = Annotated[Optional[str], typer.Option(
     metavar="N,N,...", help="bench fleet-scale: fleet sizes to fly (default 2,5,10,20).")]
 Maps = Annotated[Optional[str], typer.Option(
-    metavar="N", help="sensed: fly a sample of N of the 210 suite maps, spread over the families (default 21; 210 = all).")]
+    metavar="N", help="sensed: fly a sample of N of the 210 suite maps, spread over the families (default 21; 210 = all); "
+         "known: plan N of them (default 41).")]
 Target = Annotated[Optional[str], typer.Option(
     help=f"fuzz: sim (the mock vehicle), fly (a flying companion) or {defaults.FUZZ_TARGET} (default).")]
-JsonOut = Annotated[Optional[str], typer.Option("--json", metavar="FILE", help="soak/fuzz/sensed: write the full record here.")]
+JsonOut = Annotated[Optional[str], typer.Option("--json", metavar="FILE",
+                                                 help="soak/fuzz/sensed/fleet/known/scale: write the full record here.")]
 BenchSpeedup = Annotated[Optional[str], typer.Option(
     metavar="X", help=f"soak/fuzz: the mock vehicle's speedup, 1..50 (default {defaults.SPEEDUP:g}; sensed: 5..50, "
                       "default 5).")]

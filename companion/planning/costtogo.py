@@ -40,8 +40,9 @@ from companion.planning.visibility import GoalGraph, SegmentTester
 from companion.planning.visibility_index import RouteCache, VisibilityIndex
 
 _CELLS = 10  # lattice cells per region side
-#: Above this many known zones h comes from the sparse route cache, not the dense graph.
-DENSE_MAX_ZONES = 300
+#: Above this many known zones h comes from the sparse route cache, not the dense graph (whose
+#: build takes 0.2 s and 45 MB at 100 rectangles, 0.8 s and 350 MB at 200: docs/benchmarks.md).
+DENSE_MAX_ZONES = 100
 #: The goal term of a point from which no known route reaches the goal is this + f1,
 #: metres. It must stay finite (cABC's fitness 1/(1+Φ) and Deb's rules need real numbers) and
 #: exceed any real route on a map (a 1000 km route is 1e6 m), so a reachable candidate always

@@ -285,13 +285,19 @@ def plan_path(
     rng: np.random.Generator,
     bounds: Bounds | None = None,
     check_reachable: bool = True,
+    use_route: bool = True,
 ) -> PlanResult:
     """Plan a whole path offline by repeating :meth:`Planner.step` from the start.
 
     Ends with success when the goal is stepped onto, or with failure after M steps. With
     ``check_reachable`` a goal that no path can reach (start and goal in different connected
     parts of the free space) is reported at once instead of being looped on. ``obstacles`` may
-    be a :class:`~companion.world.World` (an ObstacleSet is planned as a static world)."""
+    be a :class:`~companion.world.World` (an ObstacleSet is planned as a static world).
+
+    With every fence known and a goal term that can give it (`guided`, sensing "known"), the
+    plan is the visibility graph's route (:meth:`Planner.exact_route`), checked exactly, with
+    no cABC step; ``use_route=False`` steps with cABC anyway (the method before issue 14, kept for
+    the benchmark's before/after). Where the graph has no route the steps run as before."""
     from companion.planning.reachability import reachable
 
     world = World.of(obstacles)
@@ -301,7 +307,7 @@ def plan_path(
     check_scenario(obstacles, start, goal, bounds)
     t0 = time.perf_counter()
     planner = Planner(goal, config, bounds)
-    route = planner.exact_route(world, start)
+    route = planner.exact_route(world, start) if use_route else None
     if route is not None:  # every fence known: the visibility graph's route (issue 14), checked exactly
         from companion.planning.visibility_index import ZoneIndex
 
