@@ -337,6 +337,18 @@ def surface_latlon(frame: LocalFrame, ne: np.ndarray) -> tuple[np.ndarray, np.nd
     return np.asarray(lat, dtype=float).reshape(-1), np.asarray(lon, dtype=float).reshape(-1)
 
 
+def zones_latlon(zones, frame: LocalFrame) -> list[tuple[np.ndarray, np.ndarray]]:
+    """:func:`zone_latlon` of every zone, with one projection call for all of them (writing a
+    file of 10 000 zones: 8 s one by one); the same numbers (the projection is elementwise)."""
+    zones = list(zones)
+    if not zones:
+        return []
+    counts = [len(z.vertices_ne) for z in zones]
+    lat, lon = surface_latlon(frame, np.vstack([z.vertices_ne for z in zones]))
+    cuts = np.cumsum(counts)[:-1]
+    return list(zip(np.split(lat, cuts), np.split(lon, cuts)))
+
+
 def zone_latlon(zone: Zone, frame: LocalFrame) -> tuple[np.ndarray, np.ndarray]:
     """A zone's vertices (or circle centre) in degrees, (K,) each."""
     return surface_latlon(frame, zone.vertices_ne)

@@ -45,7 +45,7 @@ from companion.geo.formats._common import (
     require_frame,
     signed_area,
     to_fenceset,
-    zone_latlon,
+    zones_latlon,
 )
 from companion.geo.frames import LocalFrame
 
@@ -331,8 +331,7 @@ def dump_geojson(path: str, fences: FenceSet | None, frame: LocalFrame,
     bounds = None
     if fences is not None:
         ff = require_frame(fences, path)
-        for z in fences.zones:
-            lat, lon = zone_latlon(z, ff)
+        for z, (lat, lon) in zip(fences.zones, zones_latlon(fences.zones, ff)):
             props: dict = {"role": z.role}
             if z.name:
                 props["name"] = z.name

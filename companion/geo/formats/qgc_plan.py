@@ -38,7 +38,7 @@ from companion.geo.formats._common import (
     require_frame,
     signed_area,
     to_fenceset,
-    zone_latlon,
+    zones_latlon,
 )
 from companion.geo.frames import LocalFrame
 
@@ -210,8 +210,7 @@ def dump_plan(path: str, frame: LocalFrame, waypoints_ne: np.ndarray | None, alt
     polygons, circles = [], []
     if fences is not None:
         ff = require_frame(fences, path)
-        for z in fences.zones:
-            zl, zo = zone_latlon(z, ff)
+        for z, (zl, zo) in zip(fences.zones, zones_latlon(fences.zones, ff)):
             if z.kind == "circle":
                 circles.append({"circle": {"center": [float(zl[0]), float(zo[0])], "radius": float(z.radius_m)},
                                 "inclusion": z.role == "inclusion", "version": 1})
