@@ -113,6 +113,12 @@ class CostToGo:
             self._graph = GoalGraph.build(self._known, self.goal, self.bounds)
         return self._graph
 
+    def _dense(self) -> GoalGraph:
+        """:attr:`graph` where something is known (callers have checked ``_known``)."""
+        g = self.graph
+        assert g is not None
+        return g
+
     @property
     def index(self) -> VisibilityIndex:
         """The sparse visibility index over the known zones (built on first use)."""
@@ -123,6 +129,7 @@ class CostToGo:
     def _whole_tester(self) -> SegmentTester:
         t = self._cache.get("tester")
         if t is None:
+            assert self._known is not None
             t = self._cache["tester"] = SegmentTester(self._known)
         return t
 
@@ -187,15 +194,16 @@ class CostToGo:
             return f1_goal_distance(x, self.goal)
         if self.sparse:
             return self._sparse_cost(np.asarray(x, dtype=float).reshape(-1, 2), search=True)
-        h = self.graph.cost(x)
-        known = self.graph.tester.obstacles
+        graph = self._dense()
+        h = graph.cost(x)
+        known = graph.tester.obstacles
         bad = np.flatnonzero(~np.isfinite(h))
         if len(bad) and known.margin_m > 0:
             c = known.clearance(x[bad])
             for i, ci in zip(bad, c):
                 if ESCAPE_TOL_M < ci < known.margin_m:
                     tester = SegmentTester(replace(known, margin_m=float(ci) - ESCAPE_TOL_M))
-                    h[i] = self.graph.cost(x[i:i + 1], tester=tester)[0]
+                    h[i] = graph.cost(x[i:i + 1], tester=tester)[0]
         return h
 
     def prepare(self, box: np.ndarray, local: ObstacleSet | None = None, region_m: float | None = None) -> None:
@@ -232,7 +240,7 @@ class CostToGo:
             subset = np.arange(len(graph.nodes))
             tester = graph.tester
         else:
-            graph = self.graph
+            graph = self._dense()
             subset = graph.relevant(centre, radius)
             used = graph.nodes[subset]
             lo = np.minimum(span[:2], used.min(axis=0)) if len(used) else span[:2]
@@ -307,6 +315,7 @@ class CostToGo:
         zones = idx.zones.near(lo, hi)  # exact for segments inside [lo, hi]
         for n in nodes[keep & ~close]:  # and for segments from the box to a far node
             zones |= idx.zones.near_segment(centre, n, radius)
+        assert self._known is not None
         return GoalGraph(self.goal, np.vstack([self.goal[None], nodes[keep]]), np.concatenate([[0.0], dist[keep]]),
                          SegmentTester(self._known.subset(zones)))
 
@@ -321,7 +330,7 @@ class CostToGo:
             h = self._sparse_cost(np.asarray(x, dtype=float).reshape(-1, 2), search=False)
             return np.where(np.isfinite(h), h, UNREACHED_PENALTY_M + f1_goal_distance(x, self.goal))
         if self._grid is None:
-            h = self.graph.cost(x)
+            h = self._dense().cost(x)
             return np.where(np.isfinite(h), h, UNREACHED_PENALTY_M + f1_goal_distance(x, self.goal))
         box, gx, gy, vals, subset, tester, graph = self._grid
         nx, ny = len(gx) - 1, len(gy) - 1

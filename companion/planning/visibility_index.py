@@ -70,11 +70,13 @@ class ZoneIndex:
         """(segment, zone) index pairs whose boxes meet: each segment (N) is cut into pieces of
         at most :attr:`piece_m`, so a long segment costs its length, not the zones under its
         bounding box (a 5 km diagonal's box covers half the map)."""
+        tree = self.tree
+        assert tree is not None
         d = b - a
         k = np.maximum(np.ceil(np.hypot(d[:, 0], d[:, 1]) / self.piece_m), 1).astype(np.intp)
         if int(k.max()) == 1:
             lo, hi = np.minimum(a, b), np.maximum(a, b)
-            return self.tree.query(shapely.box(lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1]))
+            return tree.query(shapely.box(lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1]))
         seg = np.repeat(np.arange(len(a)), k)
         first = np.repeat(np.cumsum(k) - k, k)
         j = np.arange(len(seg)) - first
@@ -82,7 +84,7 @@ class ZoneIndex:
         p0 = a[seg] + d[seg] * (j / kk)[:, None]
         p1 = a[seg] + d[seg] * ((j + 1) / kk)[:, None]
         lo, hi = np.minimum(p0, p1), np.maximum(p0, p1)
-        pi, oi = self.tree.query(shapely.box(lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1]))
+        pi, oi = tree.query(shapely.box(lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1]))
         key = np.unique(seg[pi] * np.int64(self.obstacles.count) + oi)
         return (key // self.obstacles.count).astype(np.intp), (key % self.obstacles.count).astype(np.intp)
 
@@ -115,8 +117,9 @@ class ZoneIndex:
         p = np.asarray(p, dtype=float).reshape(-1, 2)
         ok = np.ones(len(p), dtype=bool)
         o = self.obstacles
-        if self.tree is not None and len(p):
-            pi, oi = self.tree.query(shapely.points(p))
+        tree = self.tree
+        if tree is not None and len(p):
+            pi, oi = tree.query(shapely.points(p))
             rect = oi < self._nr
             if rect.any():
                 r = o.rects[oi[rect]]
@@ -238,6 +241,7 @@ class VisibilityIndex:
         if v <= self.k_near:
             idx = np.arange(v)
         else:
+            assert self._kd is not None  # built when there are more nodes than k_near
             _, idx = self._kd.query(p, k=self.k_near)
             idx = np.asarray(idx, dtype=np.intp)
         return idx[idx != exclude]
@@ -247,6 +251,7 @@ class VisibilityIndex:
         when all nodes are candidates (inf), else its K_NEAR-th nearest node's."""
         if len(self.nodes) <= self.k_near:
             return math.inf
+        assert self._kd is not None
         d, _ = self._kd.query(p, k=[self.k_near])
         return float(d[0])
 

@@ -74,7 +74,7 @@ def measure(zones: int, seed: int = 0, dense: bool = True, flight: bool = True) 
     plan_s = time.perf_counter() - t0
     plan_mb, _ = _peak(plan)
     straight = float(np.hypot(*(m.goal - m.start)))
-    row = {"zones": int(len(m.rects)), "side_m": side, "success": bool(r.success), "crossings": len(crossings),
+    row: dict[str, object] = {"zones": int(len(m.rects)), "side_m": side, "success": bool(r.success), "crossings": len(crossings),
            "plan_ms": 1e3 * plan_s, "plan_peak_mb": plan_mb, "length_m": float(r.length_m),
            "ratio_straight": float(r.length_m) / straight, "waypoints": int(len(r.path))}
     if zones <= OPTIMUM_DENSE_MAX:
