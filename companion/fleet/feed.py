@@ -19,6 +19,7 @@ from companion.fleet.separation import Moving, admits, containing, give_way_targ
 from companion.fleet.traffic import TrafficWatch
 from companion.geo.obstacles import ObstacleSet
 from companion.planning.visibility import GoalGraph
+from companion.planning.visibility_index import SparseGoalRoutes, goal_routes
 from companion.world import Obstacle, World
 
 if TYPE_CHECKING:
@@ -37,7 +38,7 @@ class MemberFeed:
         self.margin_m, self.near_m = margin_m, near_m
         self.traffic = TrafficWatch(cfg)
         self.vehicle: Vehicle | None = None
-        self._graph: GoalGraph | None = None
+        self._graph: GoalGraph | SparseGoalRoutes | None = None
         self._goal: np.ndarray | None = None
         self._bounds: np.ndarray | None = None
         self._in_world: dict[str, str] = {}  # id -> shape digest of what this feed put in the world
@@ -98,7 +99,7 @@ class MemberFeed:
         self._goal = np.asarray(goal_ne, dtype=float).reshape(2)
         self._bounds = None if bounds is None else np.asarray(bounds, dtype=float).reshape(4)
         try:
-            self._graph = GoalGraph.build(fences, self._goal, bounds)
+            self._graph = goal_routes(fences, self._goal, bounds)  # sparse over many zones
         except Exception as exc:  # noqa: BLE001 — the way then runs straight at the goal
             log.warning("fleet: no route graph for the leg (%s): the way ahead is the straight line", exc)
             self._graph = None

@@ -137,12 +137,12 @@ def route_ne(obstacles: Any, start_ne: np.ndarray, legs_ne: np.ndarray, bounds: 
     """Per leg, the route (K, 2) from the previous leg's end (the start for the first) to its goal:
     the shortest path around ``obstacles`` (inflated) over the visibility graph. Raises
     ValueError when a leg has no such path or any segment is not clear."""
-    from companion.planning.visibility import GoalGraph
+    from companion.planning.visibility_index import goal_routes
 
     out = []
     prev = np.asarray(start_ne, dtype=float).reshape(2)
     for i, goal in enumerate(np.asarray(legs_ne, dtype=float).reshape(-1, 2)):
-        path = GoalGraph.build(obstacles, goal, bounds).path_to_goal(prev)
+        path = goal_routes(obstacles, goal, bounds).path_to_goal(prev)  # sparse over many zones
         if len(path) < 2 or not np.allclose(path[-1], goal):
             raise ValueError(f"leg {i + 1}: no route to its goal around the zones")
         if not bool(np.all(obstacles.segments_clear(path[:-1], path[1:]))):

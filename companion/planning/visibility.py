@@ -12,6 +12,11 @@ centimetres per corner (octagon versus arc).
 
 Shapes: points (N, 2) ``[north_m, east_m]``; rectangles (R, 4) ``[xmin, ymin, xmax, ymax]``.
 
+Scale (issue 14): :class:`GoalGraph` tests every node pair at once — time ~K³ and memory ~K² in
+the zone count K, out of memory from ~1 000 rectangles. Over many zones the same graph is
+searched lazily instead (planning/visibility_index.py: spatial indexes, A*); the offline plan
+with every fence known and the cost-to-go over more than 100 known zones use that.
+
 World changes (issue 11): both structures are immutable, built for one obstacle set. The
 planner rebuilds per world version only what a delta touches: the whole-world
 :class:`SegmentTester` (array work, O(zones)) and — only when the KNOWN obstacles changed — the

@@ -441,3 +441,36 @@ class RouteCache:
         """(node ids (C,), remaining lengths (C,))."""
         ids = np.fromiter(self.dist.keys(), dtype=np.intp, count=len(self.dist))
         return ids, np.fromiter(self.dist.values(), dtype=float, count=len(self.dist))
+
+
+#: Up to this many zones :func:`goal_routes` builds the dense GoalGraph (as before issue 14).
+DENSE_ROUTES_MAX_ZONES = 100
+
+
+class SparseGoalRoutes:
+    """Routes to one goal over a :class:`VisibilityIndex`, with the dense GoalGraph's
+    ``path_to_goal`` interface; routes found are cached (:class:`RouteCache`), so later queries
+    from near them stop where they join."""
+
+    def __init__(self, obstacles: ObstacleSet, goal, bounds=None) -> None:
+        self.goal = np.asarray(goal, dtype=float).reshape(2)
+        self.index = VisibilityIndex(obstacles, bounds)
+        self.cache = RouteCache()
+
+    def path_to_goal(self, start) -> np.ndarray:
+        """The route (K, 2) from ``start`` (2,) to the goal; just ``start`` (1, 2) when none."""
+        start = np.asarray(start, dtype=float).reshape(2)
+        length, path = self.index.route(start, self.goal, known=self.cache)
+        return path if path is not None and math.isfinite(length) else start[None].copy()
+
+
+def goal_routes(obstacles: ObstacleSet, goal, bounds=None):
+    """Something with ``path_to_goal(start) -> (K, 2)`` for routes to ``goal`` around the inflated
+    ``obstacles``: the dense :class:`~companion.planning.visibility.GoalGraph` up to
+    :data:`DENSE_ROUTES_MAX_ZONES` zones (unchanged), :class:`SparseGoalRoutes` above (the dense
+    graph's memory grows as zones²: out of memory from ~1 000)."""
+    if obstacles.count <= DENSE_ROUTES_MAX_ZONES:
+        from companion.planning.visibility import GoalGraph
+
+        return GoalGraph.build(obstacles, goal, bounds)
+    return SparseGoalRoutes(obstacles, goal, bounds)

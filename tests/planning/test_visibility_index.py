@@ -171,3 +171,22 @@ def test_route_from_a_known_route_joins_it():
     again, path2 = idx.route(start, goal, known=cache)
     assert again == pytest.approx(length) and np.allclose(path2[-1], goal)
     assert ZoneIndex(obs).clear(path2[:-1], path2[1:]).all()
+
+
+def test_goal_routes_is_dense_for_few_zones_and_sparse_for_many():
+    from companion.planning.visibility import GoalGraph
+    from companion.planning.visibility_index import SparseGoalRoutes, goal_routes
+
+    rects, obs, start, goal = _random_map(2, 12, 1.0)
+    dense = goal_routes(obs, goal, BOUNDS)
+    assert isinstance(dense, GoalGraph)
+    m = scale_map(1500, 1200.0, seed=2)
+    many = m.obstacles()
+    sparse = goal_routes(many, m.goal, m.bounds)
+    assert isinstance(sparse, SparseGoalRoutes)
+    path = sparse.path_to_goal(m.start)
+    assert np.array_equal(path[0], m.start) and np.array_equal(path[-1], m.goal)
+    assert ZoneIndex(many).clear(path[:-1], path[1:]).all()
+    mid = path[len(path) // 2] + 0.0
+    again = sparse.path_to_goal(mid)  # from a point of the route: joins the cached route
+    assert np.array_equal(again[-1], m.goal) and ZoneIndex(many).clear(again[:-1], again[1:]).all()
