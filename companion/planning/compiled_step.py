@@ -60,11 +60,13 @@ def kernel_args(problem: StepProblem) -> tuple | None:
     span = np.zeros(4)
     if term is not None and not term.is_f1:
         if isinstance(term, CostToGo):
-            if term.graph is not None:
-                grid = term._grid
-                if grid is None:
-                    return None
-                kind, span, vals = K.TERM_GRID, np.asarray(grid[0], dtype=float), np.ascontiguousarray(grid[3], dtype=float)
+            if term.trivial:  # no known zone: h is f1
+                pass
+            elif term.lattice is None:  # no lattice for this step (a sparse world's gap): numpy's
+                return None
+            else:
+                span, vals = term.lattice
+                kind, span, vals = K.TERM_GRID, np.asarray(span, dtype=float), np.ascontiguousarray(vals, dtype=float)
         elif isinstance(term, VisitMemory):
             kind, centres, half, vw = K.TERM_VISITS, np.ascontiguousarray(term.centres, dtype=float), term.half, term.weight
         else:

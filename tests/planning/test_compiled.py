@@ -103,10 +103,10 @@ def test_guided_lattice_and_its_gaps():
                           goal_term=term, step_weight=0.9)
     assert kernel_args(problem)[15] == 1  # the lattice term
     _same(*_both(problem, 7))
-    span, gx, gy, vals, subset, tester = term._grid
-    holed = vals.copy()
+    grid = term._grid
+    holed = grid[3].copy()
     holed[::2, ::2] = np.nan  # gaps everywhere: every feasible candidate needs the graph
-    term._grid = (span, gx, gy, holed, subset, tester)
+    term._grid = (*grid[:3], holed, *grid[4:])
     _same(*_both(problem, 7))
 
 
