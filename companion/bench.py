@@ -81,8 +81,9 @@ def bench_flight_steps(map_name: str, engine: str, seeds: int = 5) -> tuple[floa
     fs = load_fences(ROOT / "geofences" / map_name)
     obs = ObstacleSet.from_fences(fs, margin_m=2.0)
     cfg = PlannerConfig(profile="guided", sensing="known", margin_m=2.0, tracking_budget_m=0.5, engine=engine)  # type: ignore[arg-type]
+    # use_route=False: step by step as a flight does (the offline plan is the graph's route)
     t = [s.time_s for k in range(seeds)
-         for s in plan_path(obs, fs.start_ne, fs.goal_ne, cfg, np.random.default_rng(k), fs.bounds).step_stats]
+         for s in plan_path(obs, fs.start_ne, fs.goal_ne, cfg, np.random.default_rng(k), fs.bounds, use_route=False).step_stats]
     return float(np.percentile(t, 50) * 1e6), float(np.percentile(t, 99) * 1e6)
 
 
