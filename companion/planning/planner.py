@@ -309,7 +309,7 @@ def plan_path(
     planner = Planner(goal, config, bounds)
     route = planner.exact_route(world, start) if use_route else None
     if route is not None:  # every fence known: the visibility graph's route (issue 14), checked exactly
-        from companion.planning.visibility_index import ZoneIndex
+        from companion.planning.zone_index import ZoneIndex
 
         route = _dedupe(route)
         if len(route) < 2:

@@ -26,7 +26,7 @@ def shortcut(path: np.ndarray, obstacles: ObstacleSet) -> np.ndarray:
         return path.copy()
     clear = obstacles.segments_clear
     if obstacles.count > INDEXED_MIN_ZONES:
-        from companion.planning.visibility_index import ZoneIndex
+        from companion.planning.zone_index import ZoneIndex
 
         clear = ZoneIndex(obstacles).clear
     keep = [0]
