@@ -189,7 +189,8 @@ def run_bench(what: str = "all", quick: bool = False, profile: str | None = None
     if what not in ("all", "step", "path", "experiments", "suite", "flight"):
         import sys
 
-        print(f"error: unknown bench section {what!r} (all, step, path, experiments, suite, flight, soak, fuzz)", file=sys.stderr)
+        print(f"error: unknown bench section {what!r} (all, step, path, experiments, suite, flight, known, scale, "
+              "sensed, soak, fuzz, fleet, fleet-scale)", file=sys.stderr)
         return 2
     con = Console()
     if not con.is_terminal:  # piped into a file: do not squeeze the tables into 80 columns
