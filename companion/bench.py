@@ -89,7 +89,8 @@ def bench_flight_steps(map_name: str, engine: str, seeds: int = 5) -> tuple[floa
 
 def bench_flights(quick: bool = False, rate_hz: float = 20.0) -> list[tuple[str, ...]]:
     """`beeline demo --rate 20` on the paper maps for both dialects, with the compiled and the
-    numpy planner: the setpoint stream's jitter and the planning times, from the flight summary."""
+    numpy planner: the setpoint stream's jitter, the planning times, and the legs' time (vehicle
+    s, takeoff done → goal), mean speed and least clearance to the raw zones, from the summary."""
     import asyncio
     import tempfile
     from dataclasses import replace
@@ -109,7 +110,9 @@ def bench_flights(quick: bool = False, rate_hz: float = 20.0) -> list[tuple[str,
                     sm = res.flight.summary()
                     rows.append((m, d, engine, str(res.exit_code), f"{sm.get('setpoint_rate_vehicle_hz', sm['setpoint_rate_hz'])}",
                                  f"{sm['setpoint_interval_p50_ms']}", f"{sm['setpoint_interval_p99_ms']}",
-                                 f"{sm['max_setpoint_gap_ms']}", f"{sm['plan_p50_ms']}", f"{sm['plan_p99_ms']}", str(res.breaches)))
+                                 f"{sm['max_setpoint_gap_ms']}", f"{sm['plan_p50_ms']}", f"{sm['plan_p99_ms']}",
+                                 f"{sm['takeoff_to_arrival_s']}", f"{sm['mean_speed_mps']}", f"{sm['min_clearance_m']}",
+                                 str(res.breaches)))
     return rows
 
 
@@ -243,7 +246,7 @@ def run_bench(what: str = "all", quick: bool = False, profile: str | None = None
         t = Table(title="loopback flights at --rate 20 (speedup 10: 200 setpoints/s of wall time), the compiled "
                         "planner beside the numpy one; intervals and gaps are wall ms")
         for c in ("map", "dialect", "planner", "exit", "vehicle rate Hz", "interval p50", "p99", "max gap",
-                  "plan p50 ms", "p99", "breaches"):
+                  "plan p50 ms", "p99", "legs s", "mean m/s", "min clear m", "breaches"):
             t.add_column(c, justify="right")
         for frow in bench_flights(quick):
             t.add_row(*frow)

@@ -32,6 +32,7 @@ import asyncio
 import logging
 import math
 import time
+from dataclasses import replace
 from typing import cast
 
 import numpy as np
@@ -197,6 +198,7 @@ class MissionRunner(PlanLoop):
             self.feed.ended()
         r.track_ne = np.asarray(self._track, dtype=float).reshape(-1, 2)
         r.path_length_m = path_length(r.track_ne)
+        self._cruise_stats(r)
         r.flight_time_s = 0.0 if self._t_start is None else time.monotonic() - self._t_start
         st = v.stream_stats()
         r.setpoints_sent, r.setpoint_rate_hz = st.sent, st.rate_hz
@@ -239,6 +241,7 @@ class MissionRunner(PlanLoop):
         await self.planner.wait_ready()
         self._event("planner", mode=self.planner.mode, pid=self.planner.pid, fallback=self.planner.fallback_reason,
                     warm_up_s=round(self.planner.warm_up_s, 3))
+        self._cruise_from = (v.vehicle_time_s(), len(self._track))  # the legs start: takeoff → arrival
         for i, goal in enumerate(self.legs):
             self._leg = i
             self._event("leg", index=i, goal_ne=goal, alt_m=self.leg_alts_m[i])
@@ -246,6 +249,7 @@ class MissionRunner(PlanLoop):
             self.result.legs_reached = i + 1
             self._event("leg_reached", index=i, goal_ne=goal)
         self.result.reached = True
+        self._cruise_to = (v.vehicle_time_s(), len(self._track))
         self.result.reason = "goal reached" if len(self.legs) == 1 else f"all {len(self.legs)} waypoints reached"
         self.result.exit_code = EXIT_OK
         self._event("then", action=cfg.then)
@@ -256,6 +260,18 @@ class MissionRunner(PlanLoop):
             await v.land(cfg.land_timeout_s)
         else:
             await v.hold()
+
+    def _cruise_stats(self, r: MissionResult) -> None:
+        """From the measured track: the legs' time (vehicle s) and mean ground speed, takeoff done
+        to the last goal reached, and the track's least clearance to the raw zones (the area's
+        border included; metres, negative inside)."""
+        if len(r.track_ne) and self.obstacles.count + int(self.obstacles.has_inclusion):
+            raw = replace(self.obstacles, margin_m=0.0)
+            r.min_clearance_m = float(np.min(raw.clearance(r.track_ne)))
+        a, b = self._cruise_from, self._cruise_to
+        if a is not None and b is not None and b[0] > a[0]:
+            r.takeoff_to_arrival_s = b[0] - a[0]
+            r.mean_speed_mps = path_length(r.track_ne[max(a[1] - 1, 0):b[1]]) / r.takeoff_to_arrival_s
 
     async def _return_home(self) -> None:
         """Fly the planner's route back to home around the zones (not the autopilot's straight RTL)."""

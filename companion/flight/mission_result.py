@@ -33,6 +33,12 @@ class MissionResult:
     link_counters: dict = field(default_factory=dict)
     time_scale: float = 1.0
     max_stream_gap_s: float = 0.0
+    #: the legs (takeoff done → last goal reached), vehicle s, and the mean ground speed over them
+    #: (measured track length / that time), m/s; NaN when the legs did not end at the goal
+    takeoff_to_arrival_s: float = float("nan")
+    mean_speed_mps: float = float("nan")
+    #: the measured track's least clearance to the raw zones and the area's border, m (NaN: none)
+    min_clearance_m: float = float("nan")
     #: p50 / p99 of the wall time between two streamed setpoints, ms (the stream's jitter)
     setpoint_interval_ms: tuple[float, float] = (float("nan"), float("nan"))
     #: The longest a streamed target waited for the vehicle's report of it (vehicle s; None: the
@@ -81,6 +87,8 @@ class MissionResult:
             **({"time_scale": self.time_scale, "flight_time_vehicle_s": round(self.flight_time_s * self.time_scale, 1),
                 "setpoint_rate_vehicle_hz": round(self.setpoint_rate_hz / self.time_scale, 1)}
                if self.time_scale != 1.0 else {}),
+            "takeoff_to_arrival_s": round(self.takeoff_to_arrival_s, 1), "mean_speed_mps": round(self.mean_speed_mps, 2),
+            "min_clearance_m": round(self.min_clearance_m, 2),
             "setpoint_interval_p50_ms": round(self.setpoint_interval_ms[0], 1),
             "setpoint_interval_p99_ms": round(self.setpoint_interval_ms[1], 1),
             "max_setpoint_gap_ms": round(self.max_stream_gap_s * 1e3, 1), "planning_cycles": self.cycles, "plan_p50_ms": round(self.plan_ms(50), 2), "plan_p99_ms": round(self.plan_ms(99), 2),

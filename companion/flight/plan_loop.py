@@ -87,6 +87,9 @@ class PlanLoop:
         self._fuse_s = 0.0
         self._last_plan_s = float("nan")
         self._t_start: float | None = None
+        #: (vehicle s, track length) when the legs started and when the last goal was reached
+        self._cruise_from: tuple[float, int] | None = None
+        self._cruise_to: tuple[float, int] | None = None
         self._on_takeoff = on_takeoff
         #: STATUSTEXT to the ground station on each phase, leg and hold (companion/flight/gcs.py).
         self.gcs = gcs if gcs is not None else GcsReporter(getattr(vehicle, "link", None), legs=len(self.legs))

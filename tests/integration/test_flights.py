@@ -85,6 +85,12 @@ async def test_fly_map1_to_the_goal_and_land(map1, dialect, tmp_path):
     assert res.flight.origin_source == "GPS_GLOBAL_ORIGIN"
     assert (tmp_path / "t.png").stat().st_size > 0
     assert res.flight.setpoints_sent > 0
+    # the cruise figures of the summary (issue 16's yardstick): the measured track's least
+    # clearance to the raw zones (shapely oracle), and a mean speed the vehicle can fly
+    sm = res.flight.summary()
+    assert sm["min_clearance_m"] == pytest.approx(raw_distance_m(res.flight.track_ne, map1, res.home), abs=0.01)
+    assert sm["takeoff_to_arrival_s"] > 0
+    assert 0 < sm["mean_speed_mps"] <= 1.05 * 5.0  # the mock's default WPNAV_SPEED / MPC_XY_VEL_MAX
 
 
 async def test_fences_from_vehicle_equal_the_file(map1):
