@@ -56,13 +56,12 @@ def kernel_args(problem: StepProblem) -> tuple | None:
         dist = K.DIST_RAY if problem.distance == "ray" else K.DIST_EXACT
         lim = obs.has_inclusion or not obs._region_limited(box)
     term = problem.goal_term
-    kind, span, vals, centres, half, vw = K.TERM_F1, _NONE4[0:0].reshape(0), _GRID0, _NONE2, 0.0, 0.0
-    span = np.zeros(4)
+    kind, span, vals, centres, half, vw = K.TERM_F1, np.zeros(4), _GRID0, _NONE2, 0.0, 0.0
     if term is not None and not term.is_f1:
         if isinstance(term, CostToGo):
             if term.trivial:  # no known zone: h is f1
                 pass
-            elif term.lattice is None:  # no lattice for this step (a sparse world's gap): numpy's
+            elif term.lattice is None:  # no lattice this step (not prepared, or no route from here)
                 return None
             else:
                 span, vals = term.lattice
