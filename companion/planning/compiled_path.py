@@ -17,11 +17,9 @@ import numpy as np
 
 from companion.geo.obstacles import ObstacleSet
 from companion.planning import step_kernel as K
+from companion.planning.compiled_step import kernel_area
 from companion.planning.config import PlannerConfig
 from companion.planning.goal_term import StraightLine
-
-_NO_AREA = np.zeros((0, 4))
-
 
 def applies(obstacles: ObstacleSet, config: PlannerConfig) -> bool:
     """The compiled whole path gives ``plan_path``'s result for this world and configuration."""
@@ -30,18 +28,16 @@ def applies(obstacles: ObstacleSet, config: PlannerConfig) -> bool:
         return False
     if prof.goal_term != StraightLine.for_leg or config.adaptive or config.tracking_budget_m > 0:
         return False
-    o = obstacles
-    return not (o.polys.count or len(o.circles) or len(o.incl_circles) or (o.incl_polys.count and not bool(o.incl_polys.is_box.all())))
+    return kernel_area(obstacles) is not None
 
 
 def plan_paper_path(obstacles: ObstacleSet, start: np.ndarray, goal: np.ndarray, config: PlannerConfig,
                     rng: np.random.Generator, bounds) -> tuple | None:
     """(path (K, 2), success, steps, per step (next position, reached, feasible, Φ,
     evaluations, visible), seconds), or None when :func:`applies` is False."""
-    if not applies(obstacles, config):
+    area = kernel_area(obstacles) if applies(obstacles, config) else None
+    if area is None:
         return None
-    P = obstacles.incl_polys
-    area = np.ascontiguousarray(P.bbox[P.is_box], dtype=float).reshape(-1, 4) if P.count else _NO_AREA
     b = np.zeros(4) if bounds is None else np.ascontiguousarray(bounds, dtype=float)
     dist = K.DIST_RAY if config.distance == "ray" else K.DIST_EXACT
     w1, w2, w3 = config.weights

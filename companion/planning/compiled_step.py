@@ -14,6 +14,7 @@ import time
 
 import numpy as np
 
+from companion.geo.obstacles import ObstacleSet
 from companion.planning.cabc import CabcResult, cabc_minimise
 from companion.planning.costtogo import CostToGo
 from companion.planning.memory import VisitMemory
@@ -23,20 +24,29 @@ from companion.planning import step_kernel as K
 _NONE2 = np.zeros((0, 2))
 _NONE4 = np.zeros((0, 4))
 _GRID0 = np.zeros((2, 2))
+_TERM_KIND = 15  # where kernel_args puts the goal term's kind
+
+
+def kernel_area(obs: ObstacleSet) -> np.ndarray | None:
+    """The operating area as the kernel takes it — axis-aligned boxes (A, 4), (0, 4) for none —
+    or None when ``obs`` is not a kernel world (polygons, circles, a round or slanted area)."""
+    P = obs.incl_polys
+    if obs.polys.count or len(obs.circles) or len(obs.incl_circles) or (P.count and not bool(P.is_box.all())):
+        return None
+    return np.ascontiguousarray(P.bbox, dtype=float).reshape(-1, 4) if P.count else _NONE4
 
 
 def kernel_args(problem: StepProblem) -> tuple | None:
     """The compiled objective's arguments for ``problem`` (after the generator and the box
     arguments of :func:`step_kernel.run`), or None where only the numpy step applies."""
     obs = problem.obstacles
-    if obs.polys.count or len(obs.circles) or len(obs.incl_circles):
+    area = kernel_area(obs)
+    if area is None:
         return None
     e = problem.end_obstacles
     if e is not None and (e.polys.count or len(e.circles) or e.incl_polys is not obs.incl_polys or len(e.incl_circles)):
         return None
     P = obs.incl_polys
-    if P.count and not bool(P.is_box.all()):
-        return None
     checker = problem.checker
     seg = K.SEG_NONE
     if checker is not None:
@@ -71,7 +81,6 @@ def kernel_args(problem: StepProblem) -> tuple | None:
         else:
             return None
     prev = problem.previous
-    area = np.ascontiguousarray(P.bbox[P.is_box], dtype=float).reshape(-1, 4) if P.count else _NONE4
     # the tracking budget (StepProblem._budget_violations): the end point against the zones
     # inflated by margin + budget, with the area's edges for the clearance to its border
     brects, bneed, breach, edges = _NONE4, 0.0, 0.0, _NONE4
@@ -91,11 +100,12 @@ def minimise(problem: StepProblem, lower: np.ndarray, upper: np.ndarray, n: int,
     "compiled"), else numpy; the generator advances exactly as the numpy run would."""
     args = kernel_args(problem) if engine == "compiled" else None
     if args is not None:
-        state = rng.bit_generator.state
+        # only a lattice term can hand the run back to numpy (a gap): keep the state to replay it
+        state = rng.bit_generator.state if args[_TERM_KIND] == K.TERM_GRID else None
         lo = np.ascontiguousarray(lower, dtype=float)
         hi = np.ascontiguousarray(upper, dtype=float)
         ok, bx, bphi, bviol, evals = K.run(rng, lo, hi, int(n), int(iters), int(limit), *args)
-        if ok:
+        if ok or state is None:
             return CabcResult(bx, float(bphi), int(bviol), int(evals), int(bviol) == 0)
         rng.bit_generator.state = state  # a lattice gap: the numpy step asks the graph
     return cabc_minimise(problem.evaluate, lower, upper, n, iters, rng, limit)

@@ -48,25 +48,22 @@ def rect_sq(px: float, py: float, r: np.ndarray, k: int) -> float:
 
 
 @_jit
+def _slab(a: float, d: float, lo: float, hi: float) -> tuple[float, float]:
+    """The parameter interval where a + t·d lies in the open slab (lo, hi) along one axis
+    (everything or nothing for a segment parallel to it)."""
+    if d == 0:
+        inside = (a > lo) and (a < hi)
+        return (-np.inf, np.inf) if inside else (np.inf, -np.inf)
+    t1, t2 = (lo - a) / d, (hi - a) / d
+    return min(t1, t2), max(t1, t2)
+
+
+@_jit
 def segment_rect_hit(ax: float, ay: float, bx: float, by: float, r: np.ndarray, k: int, m: float) -> bool:
     """``obstacle_kernels._segment_rect_hits`` for one pair."""
     xmin, ymin, xmax, ymax = r[k, 0], r[k, 1], r[k, 2], r[k, 3]
-    dx, dy = bx - ax, by - ay
-    inf = np.inf
-    if dx == 0:
-        inx = (ax > xmin) and (ax < xmax)
-        lo_x = -inf if inx else inf
-        hi_x = inf if inx else -inf
-    else:
-        tx1, tx2 = (xmin - ax) / dx, (xmax - ax) / dx
-        lo_x, hi_x = min(tx1, tx2), max(tx1, tx2)
-    if dy == 0:
-        iny = (ay > ymin) and (ay < ymax)
-        lo_y = -inf if iny else inf
-        hi_y = inf if iny else -inf
-    else:
-        ty1, ty2 = (ymin - ay) / dy, (ymax - ay) / dy
-        lo_y, hi_y = min(ty1, ty2), max(ty1, ty2)
+    lo_x, hi_x = _slab(ax, bx - ax, xmin, xmax)
+    lo_y, hi_y = _slab(ay, by - ay, ymin, ymax)
     lo = max(max(lo_x, lo_y), 0.0)
     hi = min(min(hi_x, hi_y), 1.0)
     if lo < hi:
