@@ -193,7 +193,7 @@ def run_bench(what: str = "all", quick: bool = False, profile: str | None = None
         import sys
 
         print(f"error: unknown bench section {what!r} (all, step, path, experiments, suite, flight, known, scale, "
-              "sensed, soak, fuzz, fleet, fleet-scale)", file=sys.stderr)
+              "sensed, soak, fuzz, fleet, fleet-scale, cruise)", file=sys.stderr)
         return 2
     con = Console()
     if not con.is_terminal:  # piped into a file: do not squeeze the tables into 80 columns

@@ -17,7 +17,8 @@ OWN_OPTIONS = {"soak": ("--flights", "--seed", "--jobs", "--json", "--speedup", 
                "fleet": ("--maps", "--seed", "--json", "--speedup"),
                "fleet-scale": ("--vehicles", "--seed", "--json", "--speedup"),
                "known": ("--maps", "--seed", "--json"),
-               "scale": ("--seed", "--json")}
+               "scale": ("--seed", "--json"),
+               "cruise": ("--json",)}
 FUZZ_TARGETS = ("sim", "fly", "both")
 
 
@@ -79,7 +80,8 @@ def bench(
     `sensed` flies suite maps with every obstacle unmapped (found by the vehicle's sensors, nothing known in advance);
     `fleet` flies the shipped and random fleet scenarios, `fleet-scale` 2..20 vehicles (setpoint streams, planning, CPU);
     `known` plans suite maps with every fence known against the exact optimum (the route and the old cABC steps side by side),
-    `scale` plans maps of 20 to 10 000 zones (plan time, peak memory, flight step, fitted exponents).
+    `scale` plans maps of 20 to 10 000 zones (plan time, peak memory, flight step, fitted exponents);
+    `cruise` flies the paper maps and a suite sample continuously beside step by step (legs' time, mean speed, clearance).
 
     soak/fuzz/sensed exit 0 when nothing crashed, hung, hid a breach or changed target; 1 otherwise; 2 on bad input."""
     from companion.app.output import error
@@ -100,6 +102,10 @@ def bench(
             return _fleet(what, maps, vehicles, seed, json_out, speedup)
         if what in ("known", "scale"):
             return _known_or_scale(what, quick, maps, seed, json_out)
+        if what == "cruise":
+            from companion.bench_cruise import run_cruise_bench
+
+            return run_cruise_bench(quick, json_out)
         if what == "soak":
             from companion.bench import run_soak_bench
 

@@ -61,11 +61,12 @@ def flight_planner_config(*, weights: Weights = defaults.WEIGHTS, **fields: Any)
 
 def mission_config(*, planner: PlannerConfig | None = None, link_loss_s: float = defaults.LINK_LOSS_TIMEOUT_S,
                    on_link_loss: str = defaults.ON_LINK_LOSS, stuck_retries: int = defaults.STUCK_RETRIES,
-                   **fields: Any) -> MissionConfig:
+                   speed_mps: float | None = None, step_by_step: bool = False, **fields: Any) -> MissionConfig:
     """How to fly: 10 m above home, 10 Hz setpoints, 1 m acceptance, land at the end, seed 0, real
     time, :func:`flight_planner_config`; the failsafe's user-facing settings (link-loss time in
-    vehicle seconds, the rule when the link returns, stuck retries); ``fields`` replace any other
-    :class:`MissionConfig` field."""
+    vehicle seconds, the rule when the link returns, stuck retries); the pace (``--speed``, None:
+    the vehicle's own; ``--step-by-step``); ``fields`` replace any other :class:`MissionConfig` field."""
+    from companion.flight.cruise import CruiseConfig
     from companion.flight.failsafes import FailsafeConfig
     from companion.flight.mission import MissionConfig
 
@@ -73,7 +74,8 @@ def mission_config(*, planner: PlannerConfig | None = None, link_loss_s: float =
                                 then=defaults.THEN, seed=defaults.SEED, time_scale=defaults.TIME_SCALE)
     failsafe = FailsafeConfig(link_loss_s=link_loss_s, on_link_loss=on_link_loss,  # type: ignore[arg-type]
                               stuck_retries=stuck_retries)
-    return MissionConfig(**{**base, "failsafe": failsafe, **fields,
+    cruise = CruiseConfig(speed_mps=speed_mps, continuous=not step_by_step)
+    return MissionConfig(**{**base, "failsafe": failsafe, "cruise": cruise, **fields,
                             "planner": planner if planner is not None else flight_planner_config()})
 
 

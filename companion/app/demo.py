@@ -53,6 +53,8 @@ def demo(
     then: o.DemoThen = defaults.THEN,
     sensing: o.DemoSensing = None,
     rate: o.DemoRate = None,
+    speed: o.DemoSpeed = None,
+    step_by_step: o.StepByStep = False,
 ) -> int:
     """Start the mock vehicle and the companion on loopback, fly a map, land, print a summary and what the
     companion did about the injected faults. A map's 'unmapped' obstacles are the vehicle's alone: it senses
@@ -90,6 +92,12 @@ def demo(
         from companion.flight.fly_input import RATE_RANGE_HZ, check_range
 
         rate_hz = defaults.RATE_HZ if rate is None else check_range(parse_finite(rate, "--rate"), "--rate", *RATE_RANGE_HZ, unit="Hz")
+        if fleet and (speed is not None or step_by_step):
+            raise BeelineError(f"--speed and --step-by-step apply to a one-vehicle map; {map} is a fleet (it flies step by step)")
+        speed_mps = None if speed is None else parse_finite(speed, "--speed")
+        from companion.flight.fly_input import check_speed
+
+        check_speed(speed_mps, sensing, step_by_step)
     except BeelineError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -101,7 +109,8 @@ def demo(
         return demo_fleet(map, dialect, sp, out, log, sd, alt_m, then, faults, quiet)
     try:
         mcfg = mission_config(alt_m=alt_m, seed=sd, status=not quiet, time_scale=sp, then=then, rate_hz=rate_hz,
-                              planner=flight_planner_config(sensing=planner_sensing), **sensing_fields)
+                              planner=flight_planner_config(sensing=planner_sensing), speed_mps=speed_mps,
+                              step_by_step=step_by_step, **sensing_fields)
         res = asyncio.run(run_demo(map, dialect, sp, out, log, status=not quiet, seed=sd, alt_m=alt_m,
                                    mission_cfg=mcfg, vehicle_overrides=faults.vehicle_overrides()))
     except KeyboardInterrupt:

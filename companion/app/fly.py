@@ -68,6 +68,8 @@ def fly(
     signing_key: o.SigningKey = None,
     quiet: o.Quiet = False,
     rate: o.Rate = defaults.RATE_HZ,
+    speed: o.FlySpeed = None,
+    step_by_step: o.StepByStep = False,
     acceptance: o.Acceptance = defaults.ACCEPTANCE_M,
     on_link_loss: o.OnLinkLoss = defaults.ON_LINK_LOSS,
     link_loss_timeout: o.LinkLossTimeout = defaults.LINK_LOSS_TIMEOUT_S,
@@ -109,7 +111,7 @@ def fly(
             if connect is not None or given:
                 raise BeelineError("--fleet FILE gives every vehicle its connect and goal: not with --connect, --goal, "
                                    "--goal-ne, --mission or --mission-from-vehicle")
-            for name, bad in (("--dry-run", dry_run), ("--show-route", show_route), ("--tlog", tlog is not None),
+            for name, bad in (("--speed", speed is not None), ("--step-by-step", step_by_step), ("--dry-run", dry_run), ("--show-route", show_route), ("--tlog", tlog is not None),
                               ("--signing-state", signing_state is not None), ("--target-system", target_system is not None)):
                 if bad:
                     raise BeelineError(f"{name} is for one vehicle: not with --fleet")
@@ -128,6 +130,7 @@ def fly(
         fly_input.check_numbers(alt=alt, rate=rate, acceptance=acceptance, margin=margin,
                                 link_loss_timeout=link_loss_timeout, ready_timeout=ready_timeout,
                                 time_scale=time_scale, stuck_retries=stuck_retries, sysid=sysid, seed=seed)
+        fly_input.check_speed(speed, sensing, step_by_step)
         goal_ll, goal_local = parse_pair(goal, "--goal"), parse_pair(goal_ne, "--goal-ne")
         fly_input.check_goal_latlon(goal_ll)
         fly_input.check_goal_ne(goal_local)
@@ -149,7 +152,7 @@ def fly(
             mission_cfg=mission_config(alt_m=alt, rate_hz=rate, acceptance_m=acceptance, then=then, planner=planner,
                                        seed=seed, link_loss_s=link_loss_timeout, on_link_loss=on_link_loss,
                                        stuck_retries=stuck_retries, status=not quiet, time_scale=time_scale,
-                                       **sensing_fields),
+                                       speed_mps=speed, step_by_step=step_by_step, **sensing_fields),
             signing_key=None if signing_key is None else signing_key_from_text(signing_key),
             setpoint_frame=setpoint_frame, sysid=sysid, upload_fences=upload_fences, ready_timeout_s=ready_timeout,
             allow_no_fences=allow_no_fences, target_system=target_system, target_component=target_component,

@@ -108,6 +108,11 @@ FlyLog = Annotated[Optional[str], typer.Option(
 OverwriteLog = Annotated[bool, typer.Option(help="Replace an existing --log FILE.")]
 Quiet = Annotated[bool, typer.Option(help="No live status line.")]
 Rate = Annotated[float, typer.Option(help="Setpoint stream rate, Hz.")]
+FlySpeed = Annotated[Optional[float], typer.Option(
+    "--speed", metavar="M/S", help="Cruise speed, m/s (0.5..30; default: the vehicle's own WPNAV_SPEED / MPC_XY_VEL_MAX). "
+    "Slower near zones and in turns.")]
+StepByStep = Annotated[bool, typer.Option(
+    help="Stop at every planning step (the flight before continuous flight; for comparison).")]
 Acceptance = Annotated[float, typer.Option(help="Acceptance radius for a setpoint, metres.")]
 OnLinkLoss = Annotated[str, typer.Option(help="When the vehicle's heartbeat returns after a loss: resume or abort.")]
 LinkLossTimeout = Annotated[float, typer.Option(
@@ -147,6 +152,8 @@ DemoLog = Annotated[Optional[str], typer.Option(help="Flight log, JSON lines.")]
 DemoSeed = Annotated[str, typer.Option(metavar="N", help="Planner seed (integer >= 0).")]
 DemoRate = Annotated[Optional[str], typer.Option(
     metavar="HZ", help="Setpoint stream rate, Hz (2..50; default 10; one-vehicle maps).")]
+DemoSpeed = Annotated[Optional[str], typer.Option(
+    "--speed", metavar="M/S", help="Cruise speed, m/s (0.5..30; default: the mock's own 5 m/s; one-vehicle maps).")]
 DemoAlt = Annotated[str, typer.Option(metavar="M", help="Flight altitude, metres.")]
 Loss = Annotated[Optional[str], typer.Option(
     metavar="P", help="Mock vehicle: drop each datagram (both ways) with probability P (0..1).")]
@@ -180,7 +187,7 @@ Quick = Annotated[bool, typer.Option(help="A small version (few runs) for a smok
 
 # ---------------------------------------------------------------- bench (numbers as text, checked by the command)
 BenchWhat = Annotated[str, typer.Argument(
-    help="all, step, path, experiments, suite, flight, sensed, soak, fuzz, fleet, fleet-scale, known or scale.")]
+    help="all, step, path, experiments, suite, flight, sensed, soak, fuzz, fleet, fleet-scale, known, scale or cruise.")]
 BenchQuick = Annotated[bool, typer.Option(help="Fewer repetitions (suite: 22 maps instead of 210).")]
 BenchProfile = Annotated[Optional[str], typer.Option(
     help="suite: only this profile (paper, safe, memory, guided; default all).")]
@@ -202,7 +209,7 @@ Maps = Annotated[Optional[str], typer.Option(
 Target = Annotated[Optional[str], typer.Option(
     help=f"fuzz: sim (the mock vehicle), fly (a flying companion) or {defaults.FUZZ_TARGET} (default).")]
 JsonOut = Annotated[Optional[str], typer.Option("--json", metavar="FILE",
-                                                 help="soak/fuzz/sensed/fleet/known/scale: write the full record here.")]
+                                                 help="soak/fuzz/sensed/fleet/known/scale/cruise: write the full record here.")]
 BenchSpeedup = Annotated[Optional[str], typer.Option(
     metavar="X", help=f"soak/fuzz: the mock vehicle's speedup, 1..50 (default {defaults.SPEEDUP:g}; sensed: 5..50, "
                       "default 5).")]

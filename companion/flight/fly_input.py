@@ -72,6 +72,20 @@ def check_numbers(*, alt: float, rate: float, acceptance: float, margin: float, 
     check_seed(seed)
 
 
+def check_speed(speed: float | None, sensing: str, step_by_step: bool) -> None:
+    """``--speed`` of fly / demo: in range, and for a continuous flight (one vehicle, no sensors)."""
+    from companion.flight.cruise import SPEED_RANGE_MPS
+
+    if speed is None:
+        return
+    check_range(speed, "--speed", *SPEED_RANGE_MPS, lo_inclusive=True, unit="m/s")
+    if step_by_step:
+        raise BeelineError("--speed sets the pace of continuous flight: not with --step-by-step")
+    if sensing == "sensors":
+        raise BeelineError("--speed sets the pace of continuous flight; with --sensing sensors the vehicle flies step by "
+                           "step (the carrot would run ahead of what the sensors have seen)")
+
+
 def check_connect(url: str) -> None:
     """The connection string parses (nothing is opened)."""
     from companion.mavlink.link import parse_connection

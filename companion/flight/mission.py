@@ -45,6 +45,7 @@ from companion.flight.flightlog import zones_json
 from companion.flight.mission_config import FLIGHT_TRACKING_BUDGET_M, MissionConfig, Then, leg_altitudes
 from companion.flight.mission_result import MissionResult
 from companion.flight.plan_loop import PlanLoop
+from companion.flight.speed_setting import set_pace
 from companion.geo.frames import LocalFrame
 from companion.planning.planner import check_scenario, path_length
 
@@ -241,6 +242,11 @@ class MissionRunner(PlanLoop):
         await self.planner.wait_ready()
         self._event("planner", mode=self.planner.mode, pid=self.planner.pid, fallback=self.planner.fallback_reason,
                     warm_up_s=round(self.planner.warm_up_s, 3))
+        if cfg.cruise.continuous and self.feed is None and self.sensing is None:
+            self.pace = await set_pace(v, cfg.cruise, cfg.time_scale)
+            self.result.speed_mps, self.result.speed_source = self.pace.speed_mps, self.pace.source
+            self._event("pace", speed_mps=self.pace.speed_mps, limit_mps=self.pace.limit_mps,
+                        accel_mps2=self.pace.accel_mps2, source=self.pace.source)
         self._cruise_from = (v.vehicle_time_s(), len(self._track))  # the legs start: takeoff → arrival
         for i, goal in enumerate(self.legs):
             self._leg = i

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 from typing import Literal, Sequence
 
 from companion import defaults
+from companion.flight.cruise import CruiseConfig
 from companion.flight.failsafes import FailsafeConfig
 from companion.planning.config import PlannerConfig
 from companion.sensing.config import SensorConfig
@@ -49,6 +50,10 @@ class MissionConfig:
     #: The proximity sensors (companion/sensing/): readings fused into the world before every
     #: planning step, a hold when the stream stops. None: no sensing (the flight as before).
     sensors: SensorConfig | None = None
+    #: The pace of the flight (companion/flight/cruise.py): continuous flight at ``speed_mps``
+    #: (None: the vehicle's own) or, with ``continuous=False``, a stop at every planning step.
+    #: Continuous flight applies without sensors and without a fleet (those plan step by step).
+    cruise: CruiseConfig = field(default_factory=CruiseConfig)
 
     @property
     def margin_m(self) -> float:

@@ -39,6 +39,9 @@ class MissionResult:
     mean_speed_mps: float = float("nan")
     #: the measured track's least clearance to the raw zones and the area's border, m (NaN: none)
     min_clearance_m: float = float("nan")
+    #: the cruise speed flown (m/s) and where it came from (continuous flight; NaN / "": step by step)
+    speed_mps: float = float("nan")
+    speed_source: str = ""
     #: p50 / p99 of the wall time between two streamed setpoints, ms (the stream's jitter)
     setpoint_interval_ms: tuple[float, float] = (float("nan"), float("nan"))
     #: The longest a streamed target waited for the vehicle's report of it (vehicle s; None: the
@@ -89,6 +92,8 @@ class MissionResult:
                if self.time_scale != 1.0 else {}),
             "takeoff_to_arrival_s": round(self.takeoff_to_arrival_s, 1), "mean_speed_mps": round(self.mean_speed_mps, 2),
             "min_clearance_m": round(self.min_clearance_m, 2),
+            **({"cruise_speed_mps": round(self.speed_mps, 2), "cruise_speed_source": self.speed_source}
+               if self.speed_source else {"cruise": "step by step"}),
             "setpoint_interval_p50_ms": round(self.setpoint_interval_ms[0], 1),
             "setpoint_interval_p99_ms": round(self.setpoint_interval_ms[1], 1),
             "max_setpoint_gap_ms": round(self.max_stream_gap_s * 1e3, 1), "planning_cycles": self.cycles, "plan_p50_ms": round(self.plan_ms(50), 2), "plan_p99_ms": round(self.plan_ms(99), 2),

@@ -33,6 +33,8 @@ from typing import Callable, Sequence
 import numpy as np
 
 from companion.flight.breach import BreachWatch
+from companion.flight.cruise import Pace
+from companion.flight.cruise_loop import ARRIVED, Cruising
 from companion.flight.errors import FlightError, PlanningStuck, PositionUntrusted, SensorsLost
 from companion.flight.failsafes import StuckDetector, TakeoverWatch
 from companion.flight.flightlog import FlightLog
@@ -52,7 +54,7 @@ from companion.world import World, WorldDelta, is_moving_id
 log = logging.getLogger("companion.flight.mission")  # the mission's log records keep their name
 
 
-class PlanLoop:
+class PlanLoop(Cruising):
     """The plan loop of :class:`~companion.flight.mission.MissionRunner` (its base): the state it
     shares with the runner (built here), the checks, and the flight of one leg with its holds."""
 
@@ -99,6 +101,9 @@ class PlanLoop:
         self.feed = feed
         self._waiting: str | None = None
         self._giving_way = False
+        #: the pace of continuous flight (set after takeoff, companion/flight/speed_setting.py);
+        #: None: step by step
+        self.pace: Pace | None = None
         if cfg.sensors is not None:
             self.sensing = SensorFeed(cfg.sensors, PoseHistory(cfg.sensors.pose_gap_s), self.flog,
                                       start_s=vehicle.vehicle_time_s())
@@ -179,8 +184,10 @@ class PlanLoop:
         be clear too; and the feed's word (the others of a fleet; True without a feed)."""
         v = self.vehicle
         pending = v.targets.pending(v.vehicle_time_s())
-        if len(pending) > 1 and not all(self.step_is_clear(p, target) for p in pending):
-            return False
+        if len(pending) > 1:
+            b = np.broadcast_to(np.asarray(target, dtype=float).reshape(1, 2), pending.shape)
+            if not self.obstacles.steps_valid(pending, b).all():
+                return False
         return self.feed is None or self.feed.admits(current, target)
 
     def _hold_for_feed(self, current: np.ndarray) -> None:
@@ -251,6 +258,7 @@ class PlanLoop:
         retries_left = cfg.failsafe.stuck_retries
         self.stuck.reset()
         period = 1.0 / (cfg.rate_hz * cfg.time_scale)
+        cruising = self.pace is not None  # off for one step-by-step cycle after each return
         if self.feed is not None:
             self.feed.start_leg(goal, self.world.fences, self.bounds)
         while True:
@@ -290,6 +298,17 @@ class PlanLoop:
                 if await self._give_way(cur, alt_m, period):
                     previous = None
                     continue
+            if cruising and self.pace is not None:
+                why = await self._cruise(goal, alt_m, self.pace)
+                if why != ARRIVED:
+                    self._event("cruise_paused", reason=why)
+                    cruising = False
+                reason = self.stuck.stuck_reason()
+                if reason is not None:
+                    retries_left = await self._stuck(reason, retries_left, alt_m)
+                    previous = None
+                continue
+            cruising = self.pace is not None
             self._fuse_s = 0.0
             self._fuse()
             await self._sync_world()

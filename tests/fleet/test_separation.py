@@ -22,8 +22,10 @@ def test_capsule_contains_the_true_buffer(ax, ay, bx, by, r):
     shape, geom = capsule(np.array([ax, ay]), np.array([bx, by]), r)
     true = LineString([(ax, ay), (bx, by)]).buffer(r, quad_segs=64) if (ax, ay) != (bx, by) else Point(ax, ay).buffer(r, quad_segs=64)
     assert geom.buffer(1e-6).covers(true.buffer(-1e-3 * r))
-    # and not much more: within 3 % of the radius
-    assert geom.difference(true.buffer(0.03 * r + 1e-6)).area < 1e-6
+    # and not much more: within 3 % of the radius, plus the segment's own length when it is
+    # under 5 cm (then the capsule is a circle grown by that length)
+    d = float(np.hypot(bx - ax, by - ay))
+    assert geom.difference(true.buffer(0.03 * r + (d if d < 0.05 else 0.0) + 1e-6)).area < 1e-6
     assert shape.kind in ("circle", "polygon")
 
 

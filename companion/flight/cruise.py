@@ -1,0 +1,117 @@
+"""Continuous flight: how far ahead along the route the streamed target (the *carrot*) sits, and
+so how fast a position-controlled multicopter flies — the rules, as pure functions.
+
+A position target ``L`` metres ahead makes a multicopter's position loop fly towards it at about
+``min(v_max, k·L, sqrt(a·L))`` (a P gain ``k`` near the target, a braking profile further out);
+the carrot is therefore kept :func:`lead_for` the wanted speed ahead of the vehicle's progress
+along the planned route, and the vehicle never has a target it could not stop at with its own
+braking. Every carrot is a *position-only* target (type mask 3576) on the route: a lost link
+leaves the vehicle holding a point whose straight segment from it was checked clear.
+
+Why not position + velocity feed-forward (type mask 3520)? Both autopilots honour it in their
+guided modes — ArduCopter GUIDED (``SubMode::PosVelAccel``) moves the target along the given
+velocity itself until ``GUID_TIMEOUT`` (3 s) and only then zeroes it; PX4 OFFBOARD adds the
+velocity to its position loop's output. So after a lost link a feed-forward target keeps the
+vehicle flying, for up to 15 m at 5 m/s on ArduPilot, past the last point that was checked: the
+carrot gets the same cruise speed without that.
+
+Slower near zones and in turns (:func:`pick_lead`): among the leads whose straight segment from
+the measured position is clear of the inflated zones, the longest is taken whose turn keeps the
+vehicle's lag (it goes on its way for a moment before it turns) ``margin − tracking budget``
+from every zone; the open space, and a turn around the inside of a zone, get the full lead.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from companion.geo.obstacles import ObstacleSet
+
+#: The leads tried each tick, as fractions of the full lead (longest first).
+LEAD_FRACTIONS = (1.0, 0.85, 0.7, 0.55, 0.42, 0.3, 0.2, 0.12)
+#: Speeds (m/s) the companion accepts for --speed.
+SPEED_RANGE_MPS = (0.5, 30.0)
+
+
+@dataclass(frozen=True, slots=True)
+class CruiseConfig:
+    """How a continuous flight sets its pace (m, s, m/s).
+
+    ``speed_mps``: the cruise speed asked for (``--speed``; MAV_CMD_DO_CHANGE_SPEED); None = the
+    vehicle's own (WPNAV_SPEED / MPC_XY_VEL_MAX, read back). ``accel_mps2``: None = the vehicle's
+    (WPNAV_ACCEL / MPC_ACC_HOR). ``position_gain``: the autopilot's horizontal position P gain
+    (PSC_POSXY_P, MPC_XY_P ≈ 1/s). ``tracking_lag_s``: its velocity-response lag, for the turn rule.
+    ``continuous``: False flies step by step, waiting at every target (the flight before issue 16).
+    """
+
+    speed_mps: float | None = None
+    accel_mps2: float | None = None
+    position_gain: float = 1.0
+    tracking_lag_s: float = 0.5
+    min_lead_m: float = 1.0
+    continuous: bool = True
+
+    def __post_init__(self) -> None:
+        lo, hi = SPEED_RANGE_MPS
+        if self.speed_mps is not None and not (math.isfinite(self.speed_mps) and lo <= self.speed_mps <= hi):
+            raise ValueError(f"--speed must be {lo:g}..{hi:g} m/s, got {self.speed_mps!r}")
+        if self.accel_mps2 is not None and not (math.isfinite(self.accel_mps2) and self.accel_mps2 > 0):
+            raise ValueError(f"cruise acceleration must be > 0 m/s², got {self.accel_mps2!r}")
+        for name in ("position_gain", "min_lead_m"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"cruise {name} must be > 0, got {v!r}")
+        if not (math.isfinite(self.tracking_lag_s) and self.tracking_lag_s >= 0):
+            raise ValueError(f"cruise tracking_lag_s must be >= 0 s, got {self.tracking_lag_s!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class Pace:
+    """The pace of one flight: the speed flown (m/s), the vehicle's limit and acceleration, and
+    where they came from (for the summary)."""
+
+    speed_mps: float
+    limit_mps: float
+    accel_mps2: float
+    source: str
+
+
+def lead_for(speed_mps: float, accel_mps2: float, gain: float) -> float:
+    """The carrot distance (m) at which a position loop flies ``speed_mps``: the larger of the
+    P-gain distance v/k and the distance v²/a it needs to stop on the target at half its
+    acceleration (the braking profile of a multicopter that must not overshoot)."""
+    return max(speed_mps / gain, speed_mps * speed_mps / accel_mps2)
+
+
+def pick_lead(p_ne: np.ndarray, v_ne: np.ndarray, carrots: np.ndarray, obstacles: ObstacleSet, budget_m: float,
+              lag_s: float, need_fit: bool = False) -> int | None:
+    """Index of the carrot (K, 2, longest lead first) to stream from the measured position
+    ``p_ne`` with velocity ``v_ne``, or None when no carrot's straight segment may be flown (the
+    planner's own rule, :meth:`ObstacleSet.steps_valid`).
+
+    A vehicle that lags ``lag_s`` behind its target's direction keeps going its way for a moment:
+    it flies inside the triangle of ``p``, the *overshoot point* ``o = p + v·1.5·lag_s`` and the
+    carrot. The first carrot whose triangle keeps ``margin − budget_m`` from every zone is taken
+    (the turn fits); when none does — fast, towards a zone — the shortest clear one, so the
+    vehicle brakes. ``need_fit``: only a carrot whose turn fits (None otherwise)."""
+    p = np.asarray(p_ne, dtype=float).reshape(2)
+    keep = obstacles.margin_m - budget_m
+    clear = obstacles.segment_clearance(p, carrots)
+    o = p + np.asarray(v_ne, dtype=float).reshape(2) * (1.5 * lag_s)
+    if float(obstacles.segment_clearance(p, o[None])[0]) >= keep:
+        fits = obstacles.segment_clearance(o, carrots) >= keep
+    else:
+        fits = np.zeros(len(carrots), dtype=bool)
+    # the clearance says which segments are likely clear; the planner's rule decides, one at a time
+    likely = clear >= obstacles.margin_m
+    order = [*np.flatnonzero(likely & fits)] + ([] if need_fit else [*np.flatnonzero(likely & ~fits)[::-1]])
+    for k in order:
+        if obstacles.steps_valid(p, carrots[k][None])[0]:
+            return int(k)
+    if likely.all() or need_fit:
+        return None
+    ok = obstacles.steps_valid(p, carrots)  # inside the margin: the escape rule
+    return int(np.flatnonzero(ok)[-1]) if ok.any() else None

@@ -1,0 +1,172 @@
+"""The continuous flight of one leg: plan ahead while flying, stream a carrot along the route.
+
+:func:`cruise` keeps a :class:`~companion.flight.route_ahead.RouteAhead` planned
+``plan_ahead_m`` beyond the vehicle: each cABC step is planned from the *end of the route* (the
+predicted position at hand-over, not where the vehicle is now) and checked from there with the
+planner's own rule. Every setpoint tick it projects the *measured* position on the route and
+streams the carrot chosen by :func:`~companion.flight.cruise.pick_lead`, whose straight segment
+from the measured position is clear of the inflated zones (and, while the vehicle has not yet
+reported the targets before it, from each of them too: ``PlanLoop._admitted``). So targets are
+handed over before the vehicle brakes, and only the last one — the goal, or the end of a route
+the planner cannot extend — is one it stops at.
+
+It returns (a reason) instead of flying on whenever the step-by-step loop must decide: arrival,
+no clear carrot, a route the planner cannot extend, a stuck reason, an untrusted or stale
+position, or the companion no longer commanding. The caller (``PlanLoop._fly_leg``) then goes
+on from the measured position as before.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+from typing import Any
+
+import numpy as np
+
+from companion.flight.cruise import LEAD_FRACTIONS, Pace, lead_for, pick_lead
+from companion.flight.failsafes import StuckDetector
+from companion.flight.flightlog import FlightLog
+from companion.flight.mission_config import MissionConfig
+from companion.flight.mission_result import MissionResult
+from companion.flight.route_ahead import RouteAhead
+from companion.geo.obstacles import ObstacleSet
+
+ARRIVED = "arrived"
+
+
+class Cruising:
+    """Mixin of :class:`~companion.flight.plan_loop.PlanLoop`: the continuous flight of a leg."""
+
+    # what the plan loop provides (declared for the type checker)
+    vehicle: Any
+    cfg: MissionConfig
+    flog: FlightLog
+    stuck: StuckDetector
+    result: MissionResult
+    planner: Any
+    _leg: int
+    _last_plan_s: float
+
+    @property
+    def obstacles(self) -> ObstacleSet:
+        raise NotImplementedError  # PlanLoop.obstacles
+
+    async def _sync_world(self) -> None:
+        raise NotImplementedError  # PlanLoop._sync_world
+
+    def step_is_clear(self, a: np.ndarray, b: np.ndarray) -> bool:
+        raise NotImplementedError  # PlanLoop.step_is_clear
+
+    def _admitted(self, current: np.ndarray, target: np.ndarray) -> bool:
+        raise NotImplementedError  # PlanLoop._admitted
+
+    def _stream(self, current: np.ndarray, target: np.ndarray, alt_m: float) -> None:
+        raise NotImplementedError  # PlanLoop._stream
+
+    async def _cruise(self, goal: np.ndarray, alt_m: float, pace: Pace) -> str:
+        """Fly towards ``goal`` (2,) at ``alt_m`` continuously; returns why it stopped
+        (:data:`ARRIVED` when within ``acceptance_m`` of the goal horizontally)."""
+        return await cruise(self, goal, alt_m, pace)
+
+
+async def cruise(pl: Cruising, goal: np.ndarray, alt_m: float, pace: Pace) -> str:
+    """:meth:`Cruising._cruise` of ``pl``."""
+    v, cfg = pl.vehicle, pl.cfg
+    cc = cfg.cruise
+    period = 1.0 / (cfg.rate_hz * cfg.time_scale)
+    full = lead_for(pace.speed_mps, pace.accel_mps2, cc.position_gain) + 1.0
+    leads = np.maximum(full * np.asarray(LEAD_FRACTIONS), cc.min_lead_m)
+    plan_ahead_m = full + pace.speed_mps * 1.0 + pl.cfg.planner.region_m
+    budget = cfg.planner.tracking_budget_m
+    route = RouteAhead(v.position_ne())
+    near = _Near(full + cfg.margin_m + budget + 3.0)
+    while True:
+        if not v.commanding:
+            return "not commanding"
+        if v.position_age_s() > max(1.0 / cfg.time_scale, 0.2):
+            return "position stale"
+        if v.trust.reason(v.vehicle_time_s()) is not None:
+            return "position untrusted"
+        p = v.position_ne()
+        if float(np.hypot(*(goal - p))) <= cfg.acceptance_m:
+            return ARRIVED
+        if not (route.reaches_goal or route.blocked) and route.ahead_m() < plan_ahead_m:
+            await _extend(pl, route, goal)
+            p = v.position_ne()
+        route.project(p)
+        carrots = route.points_at(route.s + leads)
+        vel = np.asarray(v.state.velocity_ned[:2], dtype=float)
+        local = near.of(pl.obstacles, p)
+        k = pick_lead(p, vel, carrots, local, budget, cc.tracking_lag_s)
+        if k is not None and k > 0 and route.s + leads[0] < route.length_m:
+            # the route turns at a zone's corner, where a carrot past it would cut the corner: go
+            # straight on past the corner at speed (on its outer side) rather than brake into it
+            way = carrots[k] - p
+            d = float(np.hypot(*way))
+            if d > 1e-6:
+                ahead = p + way * (leads[0] / d)
+                if pick_lead(p, vel, ahead[None], local, budget, cc.tracking_lag_s, need_fit=True) == 0:
+                    carrots, k = np.vstack([ahead, carrots]), 0
+                    leads = np.concatenate([[leads[0]], leads])
+        # the last line of defence, on the whole world: the segment, and from every pending target
+        while k is not None and not (pl.step_is_clear(p, carrots[k]) and pl._admitted(p, carrots[k])):
+            k = k + 1 if k + 1 < len(leads) else None
+        if k is None:
+            pl.flog.write("event", event="cruise_no_carrot", pos_ne=p, s_m=route.s)
+            return "no clear carrot"
+        target = carrots[k]
+        if not np.array_equal(target, v.setpoint_ne):
+            pl._stream(p, target, alt_m)
+            pl.flog.write("carrot", pos_ne=p, target_ne=target, lead_m=float(leads[k]), s_m=round(route.s, 3))
+        if route.blocked and route.ahead_m() <= cfg.acceptance_m:
+            return "route blocked"
+        reason = pl.stuck.stuck_reason()
+        if reason is not None:
+            return f"stuck: {reason}"
+        await asyncio.sleep(period)
+
+
+async def _extend(pl: Cruising, route: RouteAhead, goal: np.ndarray) -> None:
+    """Plan one cABC step from the route's end and append it if the planner's rule holds."""
+    start = route.end.copy()
+    await pl._sync_world()
+    step = await pl.planner.step(goal, start, route.before_end)
+    progress = step.cost_to_go_m if math.isfinite(step.cost_to_go_m) else float(np.hypot(*(goal - start)))
+    pl.stuck.observe(progress)
+    pl.result.plan_times_s.append(step.time_s)
+    pl.result.cycles += 1
+    pl._last_plan_s = step.time_s
+    ok = step.feasible and not np.array_equal(step.next_ne, start) and pl.step_is_clear(start, step.next_ne)
+    pl.flog.write("cycle", leg=pl._leg, pos_ne=start, target_ne=step.next_ne if ok else None, goal_ne=goal,
+                  plan_ms=step.time_s * 1e3, feasible=bool(step.feasible), clear=ok, reason=step.reason,
+                  mode=pl.vehicle.state.mode, ahead=True, measured_ne=pl.vehicle.position_ne())
+    if not ok:
+        pl.stuck.infeasible_step()
+        route.blocked = True
+        return
+    pl.stuck.feasible(progress)
+    route.append(step.next_ne)
+    pl.result.targets_ne.append([float(x) for x in step.next_ne])
+    if step.reached_goal or np.array_equal(step.next_ne, goal):
+        route.reaches_goal = True
+
+
+class _Near:
+    """The obstacles near the vehicle, for choosing the carrot: those whose inflated shape meets
+    the square of half-side ``reach_m`` around the position last used, taken again once the
+    vehicle has moved a quarter of it or the world has changed (every carrot is inside it)."""
+
+    def __init__(self, reach_m: float) -> None:
+        self.reach_m = reach_m
+        self._at: np.ndarray | None = None
+        self._of: ObstacleSet | None = None
+        self._set: ObstacleSet | None = None
+
+    def of(self, obstacles: ObstacleSet, p: np.ndarray) -> ObstacleSet:
+        if (self._set is None or self._of is not obstacles or self._at is None
+                or float(np.max(np.abs(p - self._at))) > 0.25 * self.reach_m):
+            r = 1.25 * self.reach_m
+            self._at, self._of = p.copy(), obstacles
+            self._set = obstacles.visible((p[0] - r, p[1] - r, p[0] + r, p[1] + r))
+        return self._set

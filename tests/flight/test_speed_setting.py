@@ -1,0 +1,53 @@
+"""The pace of a flight against the mock vehicle on loopback: its speed params read back, and
+MAV_CMD_DO_CHANGE_SPEED for --speed (companion/flight/speed_setting.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from companion.flight.cruise import CruiseConfig
+from companion.flight.speed_setting import set_pace
+
+HOME = (47.3977, 8.5456, 488.0, 0.0)
+
+
+async def _pace(dialect: str, cfg: CruiseConfig, params: dict | None = None):
+    from companion.flight.vehicle import Vehicle
+    from companion.mavlink.link import LinkConfig, open_link
+    from sim import MockVehicle, VehicleConfig
+
+    vc = VehicleConfig(dialect=dialect, home=HOME, speedup=10.0, listen=("127.0.0.1", 0), params=params or {})
+    async with MockVehicle(vc) as v:
+        async with open_link(LinkConfig(url=f"udpout:127.0.0.1:{v.listen_address[1]}")) as link:
+            veh = Vehicle(link)
+            try:
+                await veh.wait_ready(10)
+                pace = await set_pace(veh, cfg, time_scale=10.0)
+            finally:
+                veh.close()
+        return pace, v._speed_override_mps
+
+
+@pytest.mark.parametrize("dialect,params,limit,accel", [
+    ("ardupilot", {"WPNAV_SPEED": 320.0, "WPNAV_ACCEL": 150.0}, 3.2, 1.5),   # cm/s, cm/s²
+    ("px4", {"MPC_XY_VEL_MAX": 7.0, "MPC_ACC_HOR": 3.0}, 7.0, 3.0),
+])
+async def test_the_default_pace_is_the_vehicles_own_speed_read_back(dialect, params, limit, accel):
+    pace, override = await _pace(dialect, CruiseConfig(), params)
+    assert pace.speed_mps == pytest.approx(limit) and pace.limit_mps == pytest.approx(limit)
+    assert pace.accel_mps2 == pytest.approx(accel)
+    assert override is None  # nothing asked of the vehicle
+
+
+async def test_speed_is_asked_for_with_do_change_speed():
+    pace, override = await _pace("ardupilot", CruiseConfig(speed_mps=3.0))
+    assert pace.speed_mps == 3.0 and override == 3.0
+    assert "DO_CHANGE_SPEED accepted" in pace.source
+
+
+async def test_a_speed_above_the_vehicles_limit_on_px4_is_flown_at_the_limit():
+    pace, _ = await _pace("px4", CruiseConfig(speed_mps=12.0))
+    assert pace.speed_mps == pytest.approx(5.0)
+    assert "capped by MPC_XY_VEL_MAX" in pace.source
+    assert np.isfinite(pace.accel_mps2)
