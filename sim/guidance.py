@@ -34,7 +34,10 @@ def current_limits(v: MockVehicle) -> dyn.Limits:
         climb, descent = p.get("WPNAV_SPEED_UP", 250.0) / 100.0, p.get("WPNAV_SPEED_DN", 150.0) / 100.0
         accel = p.get("WPNAV_ACCEL", 250.0) / 100.0
         land = p.get("LAND_SPEED", 150.0) / 100.0
-    if v._speed_override_mps is not None:
+    if v._speed_override_mps is not None and not (v.dialect.is_px4 and v.dialect.behaviour(v._mode) == GUIDED):
+        # ArduCopter takes DO_CHANGE_SPEED in GUIDED and AUTO; PX4's navigator and flight tasks
+        # take it (and ACK it) for missions, while OFFBOARD setpoints go straight to the position
+        # controller, bounded by MPC_XY_VEL_MAX alone
         vmax = v._speed_override_mps
     fix = lambda v, d: v if (math.isfinite(v) and v > 0) else d  # noqa: E731
     lim = (fix(vmax, 5.0), fix(accel, 2.5), fix(climb, 2.5), fix(descent, 1.5), fix(land, 1.5))

@@ -32,6 +32,10 @@ from companion.geo.obstacles import ObstacleSet
 
 #: The leads tried each tick, as fractions of the full lead (longest first).
 LEAD_FRACTIONS = (1.0, 0.85, 0.7, 0.55, 0.42, 0.3, 0.2, 0.12)
+#: The autopilots' velocity-response lag (s) the turn rule assumes: real ArduCopter SITL kept its
+#: truth track within 0.12 m of a corner's targets, PX4 SITL strayed 0.2–1 m
+#: (docs/benchmarks.md; sim/tracking.py models the same with these lags).
+TRACKING_LAG_S = {"ardupilot": 0.3, "px4": 0.8}
 #: Speeds (m/s) the companion accepts for --speed.
 SPEED_RANGE_MPS = (0.5, 30.0)
 
@@ -43,14 +47,15 @@ class CruiseConfig:
     ``speed_mps``: the cruise speed asked for (``--speed``; MAV_CMD_DO_CHANGE_SPEED); None = the
     vehicle's own (WPNAV_SPEED / MPC_XY_VEL_MAX, read back). ``accel_mps2``: None = the vehicle's
     (WPNAV_ACCEL / MPC_ACC_HOR). ``position_gain``: the autopilot's horizontal position P gain
-    (PSC_POSXY_P, MPC_XY_P ≈ 1/s). ``tracking_lag_s``: its velocity-response lag, for the turn rule.
+    (PSC_POSXY_P, MPC_XY_P ≈ 1/s). ``tracking_lag_s``: its velocity-response lag, for the turn rule;
+    None = the autopilot's (:data:`TRACKING_LAG_S`).
     ``continuous``: False flies step by step, waiting at every target (the flight before issue 16).
     """
 
     speed_mps: float | None = None
     accel_mps2: float | None = None
     position_gain: float = 1.0
-    tracking_lag_s: float = 0.5
+    tracking_lag_s: float | None = None
     min_lead_m: float = 1.0
     continuous: bool = True
 
@@ -64,7 +69,7 @@ class CruiseConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"cruise {name} must be > 0, got {v!r}")
-        if not (math.isfinite(self.tracking_lag_s) and self.tracking_lag_s >= 0):
+        if self.tracking_lag_s is not None and not (math.isfinite(self.tracking_lag_s) and self.tracking_lag_s >= 0):
             raise ValueError(f"cruise tracking_lag_s must be >= 0 s, got {self.tracking_lag_s!r}")
 
 
@@ -115,3 +120,18 @@ def pick_lead(p_ne: np.ndarray, v_ne: np.ndarray, carrots: np.ndarray, obstacles
         return None
     ok = obstacles.steps_valid(p, carrots)  # inside the margin: the escape rule
     return int(np.flatnonzero(ok)[-1]) if ok.any() else None
+
+
+def straight_on(p_ne: np.ndarray, v_ne: np.ndarray, carrot: np.ndarray, lead_m: float, obstacles: ObstacleSet,
+                budget_m: float, lag_s: float) -> np.ndarray | None:
+    """Where the route turns at a zone's corner a carrot past it would cut the corner, and the one
+    :func:`pick_lead` keeps (``carrot``, short of the corner) would make the vehicle brake into it:
+    the point ``lead_m`` from ``p_ne`` straight on through ``carrot`` instead — past the corner on
+    its outer side — when its segment is clear and its turn fits (None otherwise)."""
+    p = np.asarray(p_ne, dtype=float).reshape(2)
+    way = np.asarray(carrot, dtype=float).reshape(2) - p
+    d = float(np.hypot(*way))
+    if d <= 1e-6 or d >= lead_m:
+        return None
+    ahead = p + way * (lead_m / d)
+    return ahead if pick_lead(p, v_ne, ahead[None], obstacles, budget_m, lag_s, need_fit=True) == 0 else None

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from companion.flight.cruise import LEAD_FRACTIONS, Pace, lead_for, pick_lead
+from companion.flight.cruise import LEAD_FRACTIONS, TRACKING_LAG_S, Pace, lead_for, pick_lead, straight_on
 from companion.flight.failsafes import StuckDetector
 from companion.flight.flightlog import FlightLog
 from companion.flight.mission_config import MissionConfig
@@ -75,10 +75,13 @@ async def cruise(pl: Cruising, goal: np.ndarray, alt_m: float, pace: Pace) -> st
     v, cfg = pl.vehicle, pl.cfg
     cc = cfg.cruise
     period = 1.0 / (cfg.rate_hz * cfg.time_scale)
-    full = lead_for(pace.speed_mps, pace.accel_mps2, cc.position_gain) + 1.0
+    # at the vehicle's own limit a metre more saturates it (its controller caps the speed); below
+    # it the lead itself is the pace (PX4 OFFBOARD does not take DO_CHANGE_SPEED)
+    full = lead_for(pace.speed_mps, pace.accel_mps2, cc.position_gain) + (1.0 if pace.speed_mps >= pace.limit_mps else 0.0)
     leads = np.maximum(full * np.asarray(LEAD_FRACTIONS), cc.min_lead_m)
     plan_ahead_m = full + pace.speed_mps * 1.0 + pl.cfg.planner.region_m
     budget = cfg.planner.tracking_budget_m
+    lag = cc.tracking_lag_s if cc.tracking_lag_s is not None else TRACKING_LAG_S["px4" if v.dialect.is_px4 else "ardupilot"]
     route = RouteAhead(v.position_ne())
     near = _Near(full + cfg.margin_m + budget + 3.0)
     while True:
@@ -98,27 +101,23 @@ async def cruise(pl: Cruising, goal: np.ndarray, alt_m: float, pace: Pace) -> st
         carrots = route.points_at(route.s + leads)
         vel = np.asarray(v.state.velocity_ned[:2], dtype=float)
         local = near.of(pl.obstacles, p)
-        k = pick_lead(p, vel, carrots, local, budget, cc.tracking_lag_s)
-        if k is not None and k > 0 and route.s + leads[0] < route.length_m:
-            # the route turns at a zone's corner, where a carrot past it would cut the corner: go
-            # straight on past the corner at speed (on its outer side) rather than brake into it
-            way = carrots[k] - p
-            d = float(np.hypot(*way))
-            if d > 1e-6:
-                ahead = p + way * (leads[0] / d)
-                if pick_lead(p, vel, ahead[None], local, budget, cc.tracking_lag_s, need_fit=True) == 0:
-                    carrots, k = np.vstack([ahead, carrots]), 0
-                    leads = np.concatenate([[leads[0]], leads])
+        k = pick_lead(p, vel, carrots, local, budget, lag)
+        tick_leads, straight = leads, False
+        if k is not None and k > 0 and route.s + leads[0] < route.length_m:  # the route goes on: a corner
+            ahead = straight_on(p, vel, carrots[k], float(leads[0]), local, budget, lag)
+            if ahead is not None:  # first in this tick's list, the route's carrots after it
+                carrots, tick_leads, k, straight = np.vstack([ahead, carrots]), np.concatenate([leads[:1], leads]), 0, True
         # the last line of defence, on the whole world: the segment, and from every pending target
         while k is not None and not (pl.step_is_clear(p, carrots[k]) and pl._admitted(p, carrots[k])):
-            k = k + 1 if k + 1 < len(leads) else None
+            k = k + 1 if k + 1 < len(carrots) else None
         if k is None:
             pl.flog.write("event", event="cruise_no_carrot", pos_ne=p, s_m=route.s)
             return "no clear carrot"
         target = carrots[k]
         if not np.array_equal(target, v.setpoint_ne):
             pl._stream(p, target, alt_m)
-            pl.flog.write("carrot", pos_ne=p, target_ne=target, lead_m=float(leads[k]), s_m=round(route.s, 3))
+            pl.flog.write("carrot", pos_ne=p, target_ne=target, lead_m=round(float(tick_leads[k]), 3),
+                          s_m=round(route.s, 3), straight_on=straight and k == 0)
         if route.blocked and route.ahead_m() <= cfg.acceptance_m:
             return "route blocked"
         reason = pl.stuck.stuck_reason()

@@ -74,3 +74,20 @@ def test_no_carrot_when_every_way_is_blocked():
     obs = ObstacleSet.from_rects(np.array([[5.0, -10.0, 8.0, 10.0]]), margin_m=MARGIN)
     carrots = np.array([[12.0, 0.0], [10.0, 1.0]])
     assert pick_lead(np.zeros(2), np.array([1.0, 0.0]), carrots, obs, BUDGET, 0.5) is None
+
+
+def test_straight_on_past_a_corner_on_its_outer_side():
+    # a zone to the north-east of a route that runs north along its west margin, then turns east
+    # around its top corner: the carrot kept short of the corner, and one lead straight on past it
+    from companion.flight.cruise import straight_on
+
+    obs = ObstacleSet.from_rects(np.array([[0.0, 4.6, 10.0, 20.0]]), margin_m=MARGIN)  # x north, y east
+    p = np.array([5.0, 2.5])
+    corner = np.array([12.5, 2.5])  # the route's vertex beyond the zone's north edge, on its margin
+    ahead = straight_on(p, np.array([5.0, 0.0]), corner - np.array([1.0, 0.0]), 11.0, obs, BUDGET, 0.5)
+    assert ahead is not None and ahead[0] == pytest.approx(16.0) and ahead[1] == pytest.approx(2.5)
+    seg = LineString([p, ahead])
+    assert box(0.0, 4.6, 10.0, 20.0).distance(seg) >= MARGIN - 1e-9
+    # straight on into a zone: refused
+    wall = ObstacleSet.from_rects(np.array([[14.0, -5.0, 20.0, 10.0]]), margin_m=MARGIN)
+    assert straight_on(p, np.array([5.0, 0.0]), corner - np.array([1.0, 0.0]), 11.0, wall, BUDGET, 0.5) is None

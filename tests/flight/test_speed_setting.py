@@ -51,3 +51,20 @@ async def test_a_speed_above_the_vehicles_limit_on_px4_is_flown_at_the_limit():
     assert pace.speed_mps == pytest.approx(5.0)
     assert "capped by MPC_XY_VEL_MAX" in pace.source
     assert np.isfinite(pace.accel_mps2)
+
+
+async def test_px4_offboard_ignores_do_change_speed_and_the_pace_still_holds(tmp_path):
+    """PX4 ACKs DO_CHANGE_SPEED (navigator) but OFFBOARD is bounded by MPC_XY_VEL_MAX alone, as on
+    the real autopilot: the companion's own pace (the carrot's lead) keeps the speed asked for."""
+    from dataclasses import replace
+
+    from companion.app.demo import run_demo
+    from tests.integration.test_flights import mission_cfg, speedup
+    from tests.integration.conftest import MAP1
+
+    cfg = replace(mission_cfg("px4"), cruise=CruiseConfig(speed_mps=2.5))
+    res = await run_demo(MAP1, "px4", speedup("px4"), mission_cfg=cfg)
+    sm = res.flight.summary()
+    assert res.flight.exit_code == 0 and res.breaches == 0
+    assert sm["cruise_speed_mps"] == 2.5
+    assert 0 < sm["mean_speed_mps"] <= 2.5 * 1.02
