@@ -10,8 +10,10 @@ reported the targets before it, from each of them too: ``PlanLoop._admitted``). 
 handed over before the vehicle brakes, and only the last one — the goal, or the end of a route
 the planner cannot extend — is one it stops at.
 
-It returns (a reason) instead of flying on whenever the step-by-step loop must decide: arrival,
-no clear carrot, a route the planner cannot extend, a stuck reason, an untrusted or stale
+When no carrot is clear (the vehicle went wide of the route), the route is planned afresh from
+the measured position, at most once per :data:`REROUTE_AFTER_S`. It returns (a reason) instead
+of flying on whenever the step-by-step loop must decide: arrival, no clear carrot again that
+soon, a route the planner cannot extend, a stuck reason, an untrusted or stale
 position, or the companion no longer commanding. The caller (``PlanLoop._fly_leg``) then goes
 on from the measured position as before.
 """
@@ -33,6 +35,9 @@ from companion.flight.route_ahead import RouteAhead
 from companion.geo.obstacles import ObstacleSet
 
 ARRIVED = "arrived"
+#: Vehicle seconds between two fresh routes from the measured position when no carrot is clear;
+#: sooner than that the step-by-step loop decides (it holds, retries, or says stuck).
+REROUTE_AFTER_S = 2.0
 
 
 class Cruising:
@@ -83,6 +88,7 @@ async def cruise(pl: Cruising, goal: np.ndarray, alt_m: float, pace: Pace) -> st
     budget = cfg.planner.tracking_budget_m
     lag = cc.tracking_lag_s if cc.tracking_lag_s is not None else TRACKING_LAG_S["px4" if v.dialect.is_px4 else "ardupilot"]
     route = RouteAhead(v.position_ne())
+    rerouted_s = -math.inf
     near = _Near(full + cfg.margin_m + budget + 3.0)
     while True:
         if not v.commanding:
@@ -112,7 +118,13 @@ async def cruise(pl: Cruising, goal: np.ndarray, alt_m: float, pace: Pace) -> st
             k = k + 1 if k + 1 < len(carrots) else None
         if k is None:
             pl.flog.write("event", event="cruise_no_carrot", pos_ne=p, s_m=route.s)
-            return "no clear carrot"
+            now = v.vehicle_time_s()
+            if now - rerouted_s < REROUTE_AFTER_S:
+                return "no clear carrot"
+            # the vehicle went wide of the route (a lag, a gust): plan afresh from where it is,
+            # still flying towards the carrot streamed last (checked when it was streamed)
+            route, rerouted_s = RouteAhead(p), now
+            continue
         target = carrots[k]
         if not np.array_equal(target, v.setpoint_ne):
             pl._stream(p, target, alt_m)
