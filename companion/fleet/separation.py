@@ -166,7 +166,9 @@ def member_obstacles(me: Member, others: list[Member], cfg: FleetConfig,
         way = o.rank < me.rank and route is not None and s.airborne
         way_m = cfg.way_m(speed)
         old = None if cache is None else cache.get(o.sysid)
-        if (old is not None and old.way == way and radius + float(np.hypot(*(pos - old.pos))) <= old.radius_m
+        # reused while the polygon it would build now (inside the round buffer of radius
+        # _outer(radius) around the moved core) is inside the round buffer the old one contains
+        if (old is not None and old.way == way and _outer(radius) + float(np.hypot(*(pos - old.pos))) <= old.radius_m
                 and way_m <= old.way_m and _same(old.target, target) and _same(old.pending, pending)
                 and (not way or _same(old.route, route))):
             out.extend(old.moving)
@@ -189,6 +191,13 @@ def member_obstacles(me: Member, others: list[Member], cfg: FleetConfig,
             cache[o.sysid] = _Built(pos, r_built, way_built, target, pending, route, way, built)
         out.extend(built)
     return out
+
+
+def _outer(radius_m: float) -> float:
+    """The radius of the round buffer that holds a shape built with ``radius_m``: its polygon's
+    vertices lie on the circle of radius r / _INSCRIBED (a near-point capsule is a circle grown by
+    up to 5 cm more)."""
+    return (radius_m + 0.05) / _INSCRIBED
 
 
 def _same(a: np.ndarray | None, b: np.ndarray | None) -> bool:

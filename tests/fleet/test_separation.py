@@ -4,7 +4,7 @@ ahead is cut at its length, give-way targets leave every shape and are clear ste
 from __future__ import annotations
 
 import numpy as np
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from shapely.geometry import LineString, Point
 
@@ -18,6 +18,7 @@ coord = st.floats(-100, 100, allow_nan=False)
 
 @settings(max_examples=60, deadline=None)
 @given(ax=coord, ay=coord, bx=coord, by=coord, r=st.floats(0.5, 20))
+@example(ax=0.0, ay=0.0, bx=0.0, by=0.03125, r=1.0)  # found by hypothesis: a sub-5 cm segment is a grown circle
 def test_capsule_contains_the_true_buffer(ax, ay, bx, by, r):
     shape, geom = capsule(np.array([ax, ay]), np.array([bx, by]), r)
     true = LineString([(ax, ay), (bx, by)]).buffer(r, quad_segs=64) if (ax, ay) != (bx, by) else Point(ax, ay).buffer(r, quad_segs=64)
@@ -189,6 +190,7 @@ def test_giving_way_never_steps_across_the_other_vehicle():
 
 @settings(max_examples=60, deadline=None)
 @given(dx=st.floats(-1.5, 1.5), dy=st.floats(-1.5, 1.5), v1=st.floats(0, 5), v2=st.floats(0, 5))
+@example(dx=0.0, dy=0.546875, v1=0.0, v2=1.5)  # found by hypothesis: the fresh polygon's vertices, not its circle
 def test_cached_shapes_are_reused_only_while_they_contain_the_fresh_ones(dx, dy, v1, v2):
     """A member's shapes are built grown by the slack and reused while the other moved less than
     that: whenever one is reused, it covers what would be built now (shapely decides)."""
