@@ -36,6 +36,9 @@ LEAD_FRACTIONS = (1.0, 0.85, 0.7, 0.55, 0.42, 0.3, 0.2, 0.12)
 #: truth track within 0.12 m of a corner's targets, PX4 SITL strayed 0.2–1 m
 #: (docs/benchmarks.md; sim/tracking.py models the same with these lags).
 TRACKING_LAG_S = {"ardupilot": 0.3, "px4": 0.8}
+#: How far a lagging vehicle goes on its way before it turns, in lags of its speed (the
+#: overshoot point of :func:`pick_lead`).
+OVERSHOOT_LAGS = 2.0
 #: Speeds (m/s) the companion accepts for --speed.
 SPEED_RANGE_MPS = (0.5, 30.0)
 
@@ -98,14 +101,14 @@ def pick_lead(p_ne: np.ndarray, v_ne: np.ndarray, carrots: np.ndarray, obstacles
     planner's own rule, :meth:`ObstacleSet.steps_valid`).
 
     A vehicle that lags ``lag_s`` behind its target's direction keeps going its way for a moment:
-    it flies inside the triangle of ``p``, the *overshoot point* ``o = p + v·1.5·lag_s`` and the
+    it flies inside the triangle of ``p``, the *overshoot point* ``o = p + v·OVERSHOOT_LAGS·lag_s`` and the
     carrot. The first carrot whose triangle keeps ``margin − budget_m`` from every zone is taken
     (the turn fits); when none does — fast, towards a zone — the shortest clear one, so the
     vehicle brakes. ``need_fit``: only a carrot whose turn fits (None otherwise)."""
     p = np.asarray(p_ne, dtype=float).reshape(2)
     keep = obstacles.margin_m - budget_m
     clear = obstacles.segment_clearance(p, carrots)
-    o = p + np.asarray(v_ne, dtype=float).reshape(2) * (1.5 * lag_s)
+    o = p + np.asarray(v_ne, dtype=float).reshape(2) * (OVERSHOOT_LAGS * lag_s)
     if float(obstacles.segment_clearance(p, o[None])[0]) >= keep:
         fits = obstacles.segment_clearance(o, carrots) >= keep
     else:
