@@ -33,6 +33,7 @@ from companion.flight.mission_config import MissionConfig
 from companion.flight.mission_result import MissionResult
 from companion.flight.route_ahead import RouteAhead
 from companion.geo.obstacles import ObstacleSet
+from companion.planning.planner import Step
 
 ARRIVED = "arrived"
 #: Vehicle seconds between two fresh routes from the measured position when no carrot is clear;
@@ -68,6 +69,29 @@ class Cruising:
 
     def _stream(self, current: np.ndarray, target: np.ndarray, alt_m: float) -> None:
         raise NotImplementedError  # PlanLoop._stream
+
+    def _judge_step(self, start: np.ndarray, goal: np.ndarray, step: Step, admit: bool = False, **log: Any) -> bool:
+        """Book one planned step from ``start`` (2,) — plan time, cycle, the stuck detector's
+        progress, a ``cycle`` log record with ``log``'s extra fields — and say whether it may be
+        flown: feasible, a move, the planner's rule from ``start`` (and, with ``admit``,
+        ``_admitted``). Shared by the step-by-step cycle and the route planned ahead."""
+        # progress along the planner's own route measure when it has one (guided), else the
+        # straight line: leaving a cup moves away from the goal but closer along the route
+        progress = step.cost_to_go_m if math.isfinite(step.cost_to_go_m) else float(np.hypot(*(goal - start)))
+        self.stuck.observe(progress)
+        self.result.plan_times_s.append(step.time_s)
+        self.result.cycles += 1
+        self._last_plan_s = step.time_s
+        ok = (step.feasible and not np.array_equal(step.next_ne, start) and self.step_is_clear(start, step.next_ne)
+              and (not admit or self._admitted(start, step.next_ne)))
+        self.flog.write("cycle", leg=self._leg, pos_ne=start, target_ne=step.next_ne if ok else None, goal_ne=goal,
+                        plan_ms=step.time_s * 1e3, feasible=bool(step.feasible), clear=ok, reason=step.reason,
+                        mode=self.vehicle.state.mode, **log)
+        if ok:
+            self.stuck.feasible(progress)
+        else:
+            self.stuck.infeasible_step()
+        return ok
 
     async def _cruise(self, goal: np.ndarray, alt_m: float, pace: Pace) -> str:
         """Fly towards ``goal`` (2,) at ``alt_m`` continuously; returns why it stopped
@@ -143,20 +167,9 @@ async def _extend(pl: Cruising, route: RouteAhead, goal: np.ndarray) -> None:
     start = route.end.copy()
     await pl._sync_world()
     step = await pl.planner.step(goal, start, route.before_end)
-    progress = step.cost_to_go_m if math.isfinite(step.cost_to_go_m) else float(np.hypot(*(goal - start)))
-    pl.stuck.observe(progress)
-    pl.result.plan_times_s.append(step.time_s)
-    pl.result.cycles += 1
-    pl._last_plan_s = step.time_s
-    ok = step.feasible and not np.array_equal(step.next_ne, start) and pl.step_is_clear(start, step.next_ne)
-    pl.flog.write("cycle", leg=pl._leg, pos_ne=start, target_ne=step.next_ne if ok else None, goal_ne=goal,
-                  plan_ms=step.time_s * 1e3, feasible=bool(step.feasible), clear=ok, reason=step.reason,
-                  mode=pl.vehicle.state.mode, ahead=True, measured_ne=pl.vehicle.position_ne())
-    if not ok:
-        pl.stuck.infeasible_step()
+    if not pl._judge_step(start, goal, step, ahead=True, measured_ne=pl.vehicle.position_ne()):
         route.blocked = True
         return
-    pl.stuck.feasible(progress)
     route.append(step.next_ne)
     pl.result.targets_ne.append([float(x) for x in step.next_ne])
     if step.reached_goal or np.array_equal(step.next_ne, goal):

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import asyncio
 import logging
-import math
 import time
 from typing import Callable, Sequence
 
@@ -315,29 +314,14 @@ class PlanLoop(Cruising):
             step = await self.planner.step(goal, cur, previous)
             self._fuse()  # what arrived during the step: the re-check below sees it
             self._refresh_feed()  # where the others are now: no await from here to the stream
-            # progress along the planner's own route measure when it has one (guided), else
-            # the straight line: leaving a cup moves away from the goal but closer along the route
-            progress = step.cost_to_go_m if math.isfinite(step.cost_to_go_m) else d
-            self.stuck.observe(progress)
-            self.result.plan_times_s.append(step.time_s)
             if self.sensing is not None:
                 self.result.fuse_times_s.append(self._fuse_s)
-            self.result.cycles += 1
-            self._last_plan_s = step.time_s
-            ok = (step.feasible and not np.array_equal(step.next_ne, cur) and self.step_is_clear(cur, step.next_ne)
-                  and self._admitted(cur, step.next_ne))
-            self.flog.write("cycle", leg=self._leg, pos_ne=cur, target_ne=step.next_ne if ok else None, goal_ne=goal,
-                            plan_ms=step.time_s * 1e3, feasible=bool(step.feasible), clear=ok, reason=step.reason,
-                            mode=v.state.mode)
-            if not ok:
-                self.stuck.infeasible_step()
-            else:
-                self.stuck.feasible(progress)
-                if v.commanding:
-                    self._stream(cur, step.next_ne, alt_m)
-                    self.result.targets_ne.append([float(x) for x in step.next_ne])
-                    previous = cur
-                    await self._wait_arrival(step.next_ne)
+            ok = self._judge_step(cur, goal, step, admit=True)
+            if ok and v.commanding:
+                self._stream(cur, step.next_ne, alt_m)
+                self.result.targets_ne.append([float(x) for x in step.next_ne])
+                previous = cur
+                await self._wait_arrival(step.next_ne)
             self._observe_waiting(cur)
             reason = self.stuck.stuck_reason()
             if reason is not None:

@@ -7,43 +7,29 @@ from pathlib import Path
 
 import pytest
 
-from companion.app.cli import main
+from tests.app.demo_cli import capture_demo_missions, run_cli
 
 ROOT = Path(__file__).resolve().parents[2]
 
-
-def _run(args, capsys):
-    with pytest.raises(SystemExit) as info:
-        main(list(args))
-    _, err = capsys.readouterr()
-    return info.value.code, [ln for ln in err.splitlines() if ln.strip()]
 
 
 @pytest.mark.parametrize("rate", ["0", "2", "51", "abc", "nan", "-5"])
 def test_a_bad_rate_is_one_line(rate, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    code, lines = _run(["demo", "--rate", rate], capsys)
+    code, lines = run_cli(["demo", "--rate", rate], capsys)
     assert code == 2 and len(lines) == 1 and "--rate" in lines[0], lines
     assert list(tmp_path.iterdir()) == []
 
 
 def test_a_fleet_map_refuses_rate(capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    code, lines = _run(["demo", "--map", str(ROOT / "geofences" / "fleet_square4.json"), "--rate", "20"], capsys)
+    code, lines = run_cli(["demo", "--map", str(ROOT / "geofences" / "fleet_square4.json"), "--rate", "20"], capsys)
     assert code == 2 and len(lines) == 1 and "--rate" in lines[0], lines
 
 
 def test_the_rate_reaches_the_mission(capsys, tmp_path, monkeypatch):
-    import companion.app.demo as demo_mod
-
-    seen = {}
-
-    async def fake_run_demo(*args, mission_cfg=None, **kw):
-        seen["rate"] = mission_cfg.rate_hz
-        raise KeyboardInterrupt  # stop before anything flies
-
-    monkeypatch.setattr(demo_mod, "run_demo", fake_run_demo)
+    seen = capture_demo_missions(monkeypatch)
     monkeypatch.chdir(tmp_path)
     for args, want in ((["--rate", "20"], 20.0), ([], 10.0)):
-        code, _ = _run(["demo", "--quiet", *args], capsys)
-        assert code == 130 and seen["rate"] == want
+        code, _ = run_cli(["demo", "--quiet", *args], capsys)
+        assert code == 130 and seen[-1].rate_hz == want

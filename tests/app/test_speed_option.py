@@ -8,16 +8,10 @@ from pathlib import Path
 
 import pytest
 
-from companion.app.cli import main
+from tests.app.demo_cli import capture_demo_missions, run_cli
 
 ROOT = Path(__file__).resolve().parents[2]
 
-
-def _run(args, capsys):
-    with pytest.raises(SystemExit) as info:
-        main(list(args))
-    _, err = capsys.readouterr()
-    return info.value.code, [ln for ln in err.splitlines() if ln.strip()]
 
 
 @pytest.mark.parametrize("args, needle", [
@@ -28,7 +22,7 @@ def _run(args, capsys):
 ])
 def test_demo_refuses_a_bad_speed_in_one_line(args, needle, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    code, lines = _run(["demo", *args], capsys)
+    code, lines = run_cli(["demo", *args], capsys)
     assert code == 2 and len(lines) == 1 and needle in lines[0], lines
     assert list(tmp_path.iterdir()) == []
 
@@ -42,7 +36,7 @@ def test_fly_refuses_a_bad_speed_before_connecting(args, capsys, tmp_path, monke
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
         s.setblocking(False)
-        code, lines = _run(["fly", "--connect", f"udpout:127.0.0.1:{s.getsockname()[1]}", "--goal-ne", "10,0", *args],
+        code, lines = run_cli(["fly", "--connect", f"udpout:127.0.0.1:{s.getsockname()[1]}", "--goal-ne", "10,0", *args],
                            capsys)
         assert code == 2 and len(lines) == 1 and "--speed" in lines[0], lines
         with pytest.raises(BlockingIOError):
@@ -51,17 +45,9 @@ def test_fly_refuses_a_bad_speed_before_connecting(args, capsys, tmp_path, monke
 
 
 def test_speed_and_step_by_step_reach_the_flight(capsys, tmp_path, monkeypatch):
-    import companion.app.demo as demo_mod
-
-    seen = {}
-
-    async def fake_run_demo(*args, mission_cfg=None, **kw):
-        seen["cruise"] = mission_cfg.cruise
-        raise KeyboardInterrupt  # stop before anything flies
-
-    monkeypatch.setattr(demo_mod, "run_demo", fake_run_demo)
+    seen = capture_demo_missions(monkeypatch)
     monkeypatch.chdir(tmp_path)
     for args, speed, continuous in ((["--speed", "3.5"], 3.5, True), ([], None, True), (["--step-by-step"], None, False)):
-        code, _ = _run(["demo", "--quiet", *args], capsys)
+        code, _ = run_cli(["demo", "--quiet", *args], capsys)
         assert code == 130
-        assert seen["cruise"].speed_mps == speed and seen["cruise"].continuous is continuous
+        assert seen[-1].cruise.speed_mps == speed and seen[-1].cruise.continuous is continuous
