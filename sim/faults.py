@@ -27,8 +27,14 @@ EST_POS_HORIZ_REL, EST_POS_HORIZ_ABS, EST_POS_VERT_ABS = 8, 16, 32
 EST_CONST_POS_MODE, EST_PRED_POS_HORIZ_REL, EST_PRED_POS_HORIZ_ABS = 128, 256, 512
 EKF_GPS_GLITCHING = 32768        # EKF_STATUS_FLAGS (ArduPilot)
 ESTIMATOR_GPS_GLITCH = 1024      # ESTIMATOR_STATUS_FLAGS (PX4)
+EST_POS_VERT_AGL = 64
 EST_HEALTHY = (EST_ATTITUDE | EST_VELOCITY_HORIZ | EST_VELOCITY_VERT | EST_POS_HORIZ_REL | EST_POS_HORIZ_ABS
-               | EST_POS_VERT_ABS | EST_PRED_POS_HORIZ_REL | EST_PRED_POS_HORIZ_ABS)  # 831, what SITL reports
+               | EST_POS_VERT_ABS | EST_PRED_POS_HORIZ_REL | EST_PRED_POS_HORIZ_ABS)  # 831, what ArduCopter SITL reports
+#: PX4 ekf2 adds a valid terrain estimate (POS_VERT_AGL) and, at rest, CONST_POS_MODE: ekf2's
+#: ``get_ekf_soln_status`` sets const_pos_mode for ``vehicle_at_rest`` too. PX4 SIH reports 0x3ff on
+#: the ground and 0x37f in flight; the bit clears ~0.34 s after arming.
+PX4_EXTRA_FLAGS = EST_POS_VERT_AGL
+PX4_AT_REST_CLEARS_AFTER_ARM_S = 0.34
 
 
 @dataclass(frozen=True, slots=True)
@@ -59,10 +65,10 @@ class EstimatorHealth:
         """EKF_STATUS_REPORT.flags (ArduPilot)."""
         return self.flags | (EKF_GPS_GLITCHING if self.glitching else 0)
 
-    @property
-    def estimator_flags(self) -> int:
-        """ESTIMATOR_STATUS.flags (PX4)."""
-        return self.flags | (ESTIMATOR_GPS_GLITCH if self.glitching else 0)
+    def estimator_flags(self, at_rest: bool) -> int:
+        """ESTIMATOR_STATUS.flags (PX4 ekf2): CONST_POS_MODE while the vehicle is at rest."""
+        return (self.flags | PX4_EXTRA_FLAGS | (ESTIMATOR_GPS_GLITCH if self.glitching else 0)
+                | (EST_CONST_POS_MODE if at_rest else 0))
 
 
 GPS_OK = GpsFix(fix_type=3, eph_cm=80, epv_cm=120, satellites=14)

@@ -151,6 +151,7 @@ def arm(v: MockVehicle, force: bool) -> int:
         telemetry.statustext(v, reason, M.MAV_SEVERITY_CRITICAL)
         return MAV_RESULT_TEMPORARILY_REJECTED if v.dialect.is_px4 else MAV_RESULT_FAILED
     v._armed = True
+    v._armed_at_s = v._sim_time_s
     v._flew_since_arm = False
     v._ap_flying = False
     v._ground_since_s = v._sim_time_s if v._pm.on_ground else None

@@ -17,6 +17,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from . import failsafes, guidance, modes
 from .dialects import GUIDED, LAND, MISSION, RTL, TAKEOFF
+from .faults import PX4_AT_REST_CLEARS_AFTER_ARM_S
 from .events import (MSG_ID_CURRENT_EVENT_SEQUENCE, MSG_ID_LINK_NODE_STATUS, MSG_ID_TIME_ESTIMATE_TO_TARGET,
                      event_for_statustext, pack_current_mode, pack_link_node_status, pack_time_estimate_to_target)
 
@@ -177,9 +178,16 @@ def gen_ekf_status_report(v: MockVehicle) -> Any:
                                            h.mag_ratio, 0.0, 0.0)
 
 
+def at_rest(v: MockVehicle) -> bool:
+    """PX4's land detector ``at_rest``: on the ground, disarmed or armed less than ~0.34 s ago."""
+    if not v._pm.on_ground:
+        return False
+    return not v._armed or v._armed_at_s is None or v._sim_time_s - v._armed_at_s < PX4_AT_REST_CLEARS_AFTER_ARM_S
+
+
 def gen_estimator_status(v: MockVehicle) -> Any:
     h = v.faults.estimator_health(v._sim_time_s)
-    return v._mav.estimator_status_encode(int(v._sim_time_s * 1e6), h.estimator_flags, h.velocity_ratio,
+    return v._mav.estimator_status_encode(int(v._sim_time_s * 1e6), h.estimator_flags(at_rest(v)), h.velocity_ratio,
                                           h.pos_horiz_ratio, h.pos_vert_ratio, h.mag_ratio, 0.0, 0.0,
                                           h.pos_horiz_accuracy_m, h.pos_vert_accuracy_m)
 

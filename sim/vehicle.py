@@ -131,6 +131,7 @@ class MockVehicle:
         self._pm = dyn.PointMass(yaw_rad=self._home_yaw_rad)
         self._sim_time_s = 0.0
         self._armed = False
+        self._armed_at_s: float | None = None
         self._mode = self.dialect.boot_mode
         self._hold_point = (0.0, 0.0, 0.0)
         self._target: Target | None = None          # guided/offboard target (active in GUIDED behaviour)

@@ -7,8 +7,15 @@ signals are those real autopilots send when GPS or the EKF goes wrong:
 - GPS_RAW_INT ``fix_type`` below a 3D fix;
 - SYS_STATUS: the GPS sensor present and enabled but not healthy;
 - EKF_STATUS_REPORT (ArduPilot): no absolute horizontal position, constant-position mode, or the
-  GPS-glitching flag;
-- ESTIMATOR_STATUS (PX4, where sent): no absolute horizontal position or the GPS-glitch flag;
+  GPS-glitching flag. ArduPilot's EKF3 sets ``const_pos_mode`` only while it has no position or
+  velocity aiding at all (``PV_AidingMode == AID_NONE``, AP_NavEKF3_Outputs.cpp
+  ``getFilterStatus``): then the position is a frozen guess, never one to plan from;
+- ESTIMATOR_STATUS (PX4, where sent): no absolute horizontal position or the GPS-glitch flag.
+  **Not** CONST_POS_MODE: PX4's ekf2 (since July 2024, EKF/ekf_helper.cpp ``get_ekf_soln_status``)
+  raises it for ``fake_pos || valid_fake_pos || vehicle_at_rest`` — at rest on the ground beside a
+  good GPS position (flags 0x3ff on PX4 SIH while it prints "Ready for takeoff!"; it clears ~0.3 s
+  after arming). A fake position has no global position, so ``pos_horiz_abs`` is clear then and
+  the missing POS_HORIZ_ABS already says it;
 - STATUSTEXT "GPS Glitch …" (ArduCopter; cleared by "Glitch cleared") — held for at most
   ``text_hold_s`` since a lost "cleared" text must not ground the flight forever;
 - a jump: a new position farther from where the last one and its reported velocity predict
@@ -28,7 +35,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 GPS_SENSOR = mav2.MAV_SYS_STATUS_SENSOR_GPS
 _EKF_BAD = mav2.EKF_CONST_POS_MODE | mav2.EKF_GPS_GLITCHING | mav2.EKF_UNINITIALIZED
-_EST_BAD = mav2.ESTIMATOR_GPS_GLITCH | mav2.ESTIMATOR_CONST_POS_MODE
+#: PX4: the glitch flag only; its CONST_POS_MODE also means "at rest" (see the module doc).
+_EST_BAD = mav2.ESTIMATOR_GPS_GLITCH
 
 
 @dataclass(frozen=True, slots=True)

@@ -70,3 +70,23 @@ def test_glitch_statustext_until_cleared_or_expired():
     t.on_message(mav2.MAVLink_statustext_message(2, b"GPS Glitch"), 4.0)
     assert t.reason(13.9) is not None
     assert t.reason(14.1) is None  # a lost "cleared" text does not ground the flight forever
+
+
+def test_px4_at_rest_const_pos_mode_beside_an_absolute_position_is_trusted():
+    """PX4 ekf2 raises CONST_POS_MODE whenever the vehicle is at rest (0x3ff on PX4 SIH, on the ground
+    while "Ready for takeoff!"): with POS_HORIZ_ABS beside it, the position is good."""
+    t = PositionTrust()
+    t.on_message(mav2.MAVLink_estimator_status_message(0, 0x3FF, 0, 0, 0, 0, 0, 0, 0.5, 0.8), 0.0)
+    assert t.reason(0.0) is None
+    # a fake position (no aiding): PX4 clears POS_HORIZ_ABS, and that is untrusted
+    t.on_message(mav2.MAVLink_estimator_status_message(0, 0x3FF & ~mav2.ESTIMATOR_POS_HORIZ_ABS, 0, 0, 0, 0, 0, 0, 0, 0),
+                 0.1)
+    assert "ESTIMATOR_STATUS" in t.reason(0.1)
+
+
+def test_ardupilot_const_pos_mode_is_untrusted():
+    """ArduPilot's EKF3 sets const_pos_mode only with no aiding at all (AID_NONE)."""
+    t = PositionTrust()
+    good = mav2.EKF_ATTITUDE | mav2.EKF_POS_HORIZ_ABS | mav2.EKF_POS_HORIZ_REL
+    t.on_message(mav2.MAVLink_ekf_status_report_message(good | mav2.EKF_CONST_POS_MODE, 0.1, 0.1, 0.1, 0.1, 0.1), 0.0)
+    assert "EKF_STATUS_REPORT" in t.reason(0.0)

@@ -17,10 +17,11 @@ def test_glitch_edges_and_health_are_pure_functions_of_time():
     assert f.glitch_edge(2.0) == "start" and f.glitch_edge(3.0) is None
     h = f.estimator_health(3.0)
     assert h.glitching and not h.ekf_flags & MAV.EKF_POS_HORIZ_ABS and h.ekf_flags & MAV.EKF_GPS_GLITCHING
-    assert h.estimator_flags & MAV.ESTIMATOR_GPS_GLITCH and h.pos_horiz_ratio > 1.0
+    assert h.estimator_flags(False) & MAV.ESTIMATOR_GPS_GLITCH and h.pos_horiz_ratio > 1.0
     assert f.glitch_edge(2.0 + GPS_GLITCH_DURATION_S) == "end"
     ok = f.estimator_health(2.0 + GPS_GLITCH_DURATION_S)
-    assert ok.ekf_flags == 831 and ok.estimator_flags == 831
+    assert ok.ekf_flags == 831
+    assert ok.estimator_flags(False) == 0x37F and ok.estimator_flags(True) == 0x3FF  # PX4 SIH in flight / at rest
 
 
 def _text(c, needle: str, timeout_s: float):
@@ -64,6 +65,7 @@ def test_px4_glitch_shows_in_estimator_status(threaded_vehicle, client_factory):
         assert c.recv("GPS_RAW_INT", 5.0, cond=lambda m: m.fix_type < 3) is not None
         good = c.recv("ESTIMATOR_STATUS", 20.0, cond=lambda m: not m.flags & MAV.ESTIMATOR_GPS_GLITCH)
         assert good is not None and good.flags & MAV.ESTIMATOR_POS_HORIZ_ABS and good.pos_horiz_accuracy < 1.0
+        assert good.flags & MAV.ESTIMATOR_CONST_POS_MODE  # PX4 ekf2: at rest on the ground (disarmed)
         assert c.recv("GPS_RAW_INT", 5.0, cond=lambda m: m.fix_type >= 3) is not None
         assert c.recv("EKF_STATUS_REPORT", 2.5) is None  # PX4 does not send ArduPilot's message
     assert v.state.time_s > 12.0
