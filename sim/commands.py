@@ -187,9 +187,8 @@ def cmd_takeoff(v: MockVehicle, p7: float, frame: int) -> int:
             alt = p7 - v.origin.alt_m if frame in (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT) else p7
         else:
             alt = v.params.get("MIS_TAKEOFF_ALT", 2.5)
-        if not v._armed:
-            telemetry.statustext(v, "Takeoff denied: disarmed", M.MAV_SEVERITY_CRITICAL)
-            return MAV_RESULT_DENIED
+        # PX4 accepts NAV_TAKEOFF while disarmed: the user's intended mode becomes AUTO.TAKEOFF
+        # (Commander.cpp, VEHICLE_CMD_NAV_TAKEOFF) and the vehicle climbs once armed.
         if alt <= 0:
             return MAV_RESULT_DENIED
         if position_problem(0.0, 0.0, -alt) is not None:

@@ -12,8 +12,8 @@ values are those of mavgen for the common.xml / development.xml definitions (EVE
 CURRENT_EVENT_SEQUENCE 106, LINK_NODE_STATUS 117, TIME_ESTIMATE_TO_TARGET 232, CURRENT_MODE 193).
 
 Event ids follow PX4's scheme, (namespace << 24) | (FNV-1a-32(name) & 0xFFFFFF) with the px4
-namespace 1; the English texts (PX4 takes them from its component metadata) are in EVENTS and
-in docs/sim.md, so a companion can decode them.
+namespace 1. The mock sends only events PX4 main sends, under PX4's names (:data:`REPORTS`); their
+texts are those of PX4's event metadata, listed in docs/sim.md.
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ EXTRA_RATES_HZ: dict[int, float] = {
 }
 
 # Log levels (external = low nibble, internal = high nibble) as in libevents.
-LEVEL_CRITICAL, LEVEL_WARNING, LEVEL_NOTICE, LEVEL_INFO = 2, 4, 5, 6
+LEVEL_CRITICAL, LEVEL_ERROR, LEVEL_WARNING, LEVEL_NOTICE, LEVEL_INFO = 2, 3, 4, 5, 6
 PX4_NAMESPACE = 1
 
 
@@ -64,49 +64,100 @@ def event_id(name: str, namespace: int = PX4_NAMESPACE) -> int:
     return (namespace & 0xFF) << 24 | (fnv1a_32(name) & 0xFFFFFF)
 
 
+#: PX4's arguments as the mock fills them: every mode (navigation_mode_group_t), the "system" health
+#: component index (health reports carry both first), and the enums' values it uses.
+ALL_MODES = 0xFFFFFFFF
+HEALTH_SYSTEM = 1
+ACTION_HOLD, ACTION_RTL, ACTION_LAND = 5, 6, 7          # failsafe_action_t
+CAUSE_GCS_LOSS = 2                                       # failsafe_cause_t
+BY_EXTERNAL_COMMAND, BY_LANDING, BY_PREFLIGHT_INACTION, BY_FAILSAFE = 4, 6, 7, 14  # arm_disarm_reason_t
+#: failsafe_action_t's words for the modes PX4's failsafes switch to.
+FAILSAFE_ACTION_WORD = {"AUTO.LOITER": "Hold", "AUTO.RTL": "RTL", "AUTO.LAND": "Land"}
+NAV_OFFBOARD = 7                                         # navigation_mode_t
+MODE = "mode"  # an argument the vehicle fills with its custom mode (the user's intended mode)
+
+
 @dataclass(frozen=True, slots=True)
 class EventSpec:
-    """One event the mock emits: its name (hashed into the id), English text, level, argument layout."""
+    """One PX4 event the mock sends: PX4's name (hashed into the id), the text of PX4's event metadata,
+    the log level, and the arguments (struct format, values; :data:`MODE` is the vehicle's custom mode)."""
 
     name: str
-    text: str               # "{1}" is the first argument, as in PX4's metadata
+    text: str
     level: int
-    args_format: str = ""   # struct format (little-endian) of the arguments, "" = none
-    statustext: str = ""    # the STATUSTEXT the vehicle sends with it (prefix match; default = text)
+    args_format: str = ""
+    args: tuple[Any, ...] = ()
 
     @property
     def id(self) -> int:
         return event_id(self.name)
 
 
-EVENTS: tuple[EventSpec, ...] = (
-    EventSpec("arming_denied_health", "Arming denied: Resolve system health failures first", LEVEL_CRITICAL,
-              statustext="Arming denied (injected fault)"),
-    EventSpec("arming_denied_gps_jump", "Arming denied: GPS position jump", LEVEL_CRITICAL),
-    EventSpec("arming_denied_mode", "Arming denied: mode {1} not armable", LEVEL_CRITICAL, "<I",
-              statustext="Arming denied: mode "),
-    EventSpec("arming_denied_no_offboard", "Arming denied: no offboard setpoints", LEVEL_CRITICAL),
-    EventSpec("offboard_not_available", "Switching to Offboard is currently not available", LEVEL_CRITICAL),
-    EventSpec("takeoff_denied_disarmed", "Takeoff denied: disarmed", LEVEL_CRITICAL),
-    EventSpec("disarming_denied_not_landed", "Disarming denied: not landed", LEVEL_CRITICAL),
-    EventSpec("failsafe_offboard_lost", "Failsafe: offboard signal lost", LEVEL_CRITICAL),
-    EventSpec("failsafe_datalink_lost", "Failsafe: no datalink", LEVEL_CRITICAL),
-    EventSpec("datalink_regained", "Data link regained", LEVEL_INFO),
-    EventSpec("geofence_violated", "Geofence violated", LEVEL_CRITICAL),
-    EventSpec("battery_low", "Low battery level!", LEVEL_WARNING),
-    EventSpec("preflight_gps_jump", "Preflight Fail: GPS position jump", LEVEL_CRITICAL),
-    EventSpec("armed_by_command", "Armed by external command", LEVEL_INFO),
-    EventSpec("disarmed", "Disarmed", LEVEL_INFO),
-)
+def _check(name: str, text: str) -> EventSpec:
+    """A health / arming check report (modes, health component index first, as PX4's Report sends)."""
+    return EventSpec(name, text, LEVEL_ERROR, "<IB", (ALL_MODES, HEALTH_SYSTEM))
 
 
-def event_for_statustext(text: str) -> EventSpec | None:
-    """The event that accompanies a PX4 STATUSTEXT, None if it has none."""
-    for spec in EVENTS:
-        key = spec.statustext or spec.text
-        if text == key or (spec.args_format and text.startswith(key)):
-            return spec
-    return None
+_GENERIC_REFUSAL = EventSpec("commander_arm_denied_resolve_failures",
+                             "Arming denied: Resolve system health failures first", LEVEL_CRITICAL)
+
+
+def _failsafe(action: int) -> EventSpec:
+    return EventSpec("commander_failsafe_enter_generic", "Failsafe activated: switching to {2}", LEVEL_CRITICAL,
+                     "<IB", (MODE, action))
+
+
+#: What PX4 sends as EVENTs beside each STATUSTEXT the mock's PX4 dialect says (PX4 sends the text
+#: to ground-station links only, the events to every link). Names and texts are PX4 main's
+#: (commander/Commander.cpp, commander/failsafe/framework.cpp, commander/HealthAndArmingChecks/
+#: checks/*.cpp); a refusal sends the specific check first, then the generic refusal — as PX4 does
+#: when the health report precedes the "Arming denied" event. Checked against PX4's metadata in
+#: tests/sim/test_px4_events.py.
+REPORTS: dict[str, tuple[EventSpec, ...]] = {
+    "Preflight Fail: No connection to the GCS": (
+        _check("check_rc_dl_no_dllink", "No connection to the ground control station"), _GENERIC_REFUSAL),
+    "Preflight Fail: GPS Horizontal Position Error too high": (
+        _check("check_estimator_gps_hor_pos_err_too_high", "GPS Horizontal Position Error too high"),
+        _GENERIC_REFUSAL),
+    "Preflight Fail: Mode not suitable for arming": (
+        _check("check_modes_cannot_takeoff", "Mode not suitable for arming"), _GENERIC_REFUSAL),
+    "Preflight Fail: No offboard signal": (
+        _check("check_modes_offboard_signal", "No offboard signal"), _GENERIC_REFUSAL),
+    "Switching to mode 'Offboard' is currently not possible": (
+        EventSpec("commander_modeswitch_not_avail", "Switching to mode '{2}' is currently not possible",
+                  LEVEL_CRITICAL, "<IB", (MODE, NAV_OFFBOARD)),),
+    "Disarming denied: not landed": (
+        EventSpec("commander_disarm_denied_not_landed", "Disarming denied: not landed", LEVEL_CRITICAL),),
+    "Failsafe activated: switching to RTL": (_failsafe(ACTION_RTL),),
+    "Failsafe activated: switching to Hold": (_failsafe(ACTION_HOLD),),
+    "Failsafe activated: switching to Land": (_failsafe(ACTION_LAND),),
+    "GCS connection loss: switching to RTL": (
+        EventSpec("commander_failsafe_enter", "{3}: switching to {2}", LEVEL_CRITICAL, "<IBB",
+                  (MODE, ACTION_RTL, CAUSE_GCS_LOSS)),),
+    "GCS connection regained": (EventSpec("commander_dl_regained", "GCS connection regained", LEVEL_INFO),),
+    "Geofence violation: approaching or outside geofence": (
+        _check("check_gf_violation_custom_gf", "Geofence violation: approaching or outside geofence"),),
+    "Low battery level, return advised": (
+        EventSpec("commander_failsafe_enter_low_bat", "Low battery level, return advised", LEVEL_WARNING),),
+    "GPS Horizontal Position Error too high": (
+        _check("check_estimator_gps_hor_pos_err_too_high", "GPS Horizontal Position Error too high"),),
+    "Armed by external command": (
+        EventSpec("commander_armed_by", "Armed by {1}", LEVEL_INFO, "<B", (BY_EXTERNAL_COMMAND,)),),
+    "Disarmed by landing": (EventSpec("commander_disarmed_by", "Disarmed by {1}", LEVEL_INFO, "<B", (BY_LANDING,)),),
+    "Disarmed by preflight inaction": (
+        EventSpec("commander_disarmed_by", "Disarmed by {1}", LEVEL_INFO, "<B", (BY_PREFLIGHT_INACTION,)),),
+    "Disarmed by failsafe": (EventSpec("commander_disarmed_by", "Disarmed by {1}", LEVEL_INFO, "<B", (BY_FAILSAFE,)),),
+    "Disarmed by external command": (
+        EventSpec("commander_disarmed_by", "Disarmed by {1}", LEVEL_INFO, "<B", (BY_EXTERNAL_COMMAND,)),),
+}
+
+#: Every event the mock can send (for docs/sim.md and the metadata check).
+EVENTS: tuple[EventSpec, ...] = tuple({s.name: s for specs in REPORTS.values() for s in specs}.values())
+
+
+def events_for_statustext(text: str) -> tuple[EventSpec, ...]:
+    """The EVENTs PX4 sends with one of its STATUSTEXTs (none for a text it sends alone)."""
+    return REPORTS.get(text, ())
 
 
 class RawMessage(mavlink.MAVLink_message):
@@ -122,10 +173,11 @@ class RawMessage(mavlink.MAVLink_message):
         return self._pack(mav, self._crc_extra, self._raw_payload, force_mavlink1=False)
 
 
-def pack_event(spec: EventSpec, sequence: int, time_boot_ms: int, args: tuple[Any, ...] = (),
+def pack_event(spec: EventSpec, sequence: int, time_boot_ms: int, custom_mode: int = 0,
                destination: tuple[int, int] = (0, 0)) -> RawMessage:
     """EVENT (410): id, event_time_boot_ms, sequence, destination_component, destination_system,
     log_levels, arguments[40] (wire order)."""
+    args = tuple(custom_mode if a == MODE else a for a in spec.args)
     arg_bytes = struct.pack(spec.args_format, *args) if spec.args_format else b""
     arg_bytes = arg_bytes[:40].ljust(40, b"\0")
     levels = (spec.level << 4) | spec.level
@@ -179,8 +231,8 @@ class Px4Extras:
         self._next_due: dict[int, float] = {mid: 0.0 for mid in EXTRA_RATES_HZ}
         self.sent: dict[int, int] = {mid: 0 for mid in CRC_EXTRA}
 
-    def event(self, spec: EventSpec, time_boot_ms: int, args: tuple[Any, ...] = ()) -> RawMessage:
-        msg = pack_event(spec, self.sequence, time_boot_ms, args)
+    def event(self, spec: EventSpec, time_boot_ms: int, custom_mode: int = 0) -> RawMessage:
+        msg = pack_event(spec, self.sequence, time_boot_ms, custom_mode)
         self.sequence = (self.sequence + 1) & 0xFFFF
         self.sent[MSG_ID_EVENT] += 1
         return msg

@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Any
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from . import modes, telemetry
+from .events import FAILSAFE_ACTION_WORD
 from .px4_failsafe import FailsafeInputs
 
 if TYPE_CHECKING:
@@ -38,14 +39,17 @@ def on_breach(v: MockVehicle, b: Any) -> None:
     if v._log is not None:
         v._log.write({"event": "breach", "t_s": b.time_s, "north_m": b.north_m, "east_m": b.east_m,
                       "zone": b.zone, "kind": b.kind, "breach_count": v.fence.breach_count})
-    telemetry.statustext(v, "Fence Breached" if not v.dialect.is_px4 else "Geofence violated",
-                         M.MAV_SEVERITY_CRITICAL)
+    telemetry.statustext(v, "Fence Breached" if not v.dialect.is_px4 else
+                         "Geofence violation: approaching or outside geofence", M.MAV_SEVERITY_CRITICAL)
     telemetry.send_message_id(v, M.MAVLINK_MSG_ID_FENCE_STATUS)
     if not v._armed or v._pm.on_ground:
         return
     action = fence_action_enabled(v)
     if v.dialect.is_px4:
         mode = {2: "AUTO.LOITER", 3: "AUTO.RTL", 5: "AUTO.LAND"}.get(action)
+        if mode is not None:  # failsafe/framework.cpp: geofence is a generic cause
+            telemetry.statustext(v, f"Failsafe activated: switching to {FAILSAFE_ACTION_WORD[mode]}",
+                                 M.MAV_SEVERITY_CRITICAL)
         if action == 4:
             modes.disarm(v, "geofence terminate")
     else:
@@ -75,7 +79,7 @@ def step(v: MockVehicle, t: float) -> None:
     if action == 0 or v._gcs_failsafe or t - v._gcs_last_hb_s <= timeout:
         return
     v._gcs_failsafe = True
-    telemetry.statustext(v, "GCS Failsafe" if not v.dialect.is_px4 else "Failsafe: no datalink",
+    telemetry.statustext(v, "GCS Failsafe" if not v.dialect.is_px4 else "GCS connection loss: switching to RTL",
                          M.MAV_SEVERITY_CRITICAL)
     if v._log is not None:
         v._log.write({"event": "gcs_failsafe", "t_s": t, "action": action})
@@ -99,7 +103,7 @@ def battery_failsafe(v: MockVehicle) -> None:
     if not low:
         return
     v._battery_low = True
-    telemetry.statustext(v, "Battery 1 is low" if not v.dialect.is_px4 else "Low battery level!",
+    telemetry.statustext(v, "Battery 1 is low" if not v.dialect.is_px4 else "Low battery level, return advised",
                          M.MAV_SEVERITY_CRITICAL)
     if v._log is not None:
         v._log.write({"event": "battery_low", "t_s": v._sim_time_s, "remaining_pct": v._battery_pct})

@@ -51,7 +51,7 @@ def on_heartbeat(v: MockVehicle, msg: Any, src: tuple[int, int]) -> None:
         v._gcs_last_hb_s = v._sim_time_s
         if v._gcs_failsafe:
             v._gcs_failsafe = False
-            telemetry.statustext(v, "GCS Failsafe Cleared" if not v.dialect.is_px4 else "Data link regained",
+            telemetry.statustext(v, "GCS Failsafe Cleared" if not v.dialect.is_px4 else "GCS connection regained",
                                  M.MAV_SEVERITY_INFO)
 
 

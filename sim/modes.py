@@ -86,7 +86,7 @@ def request_mode(v: MockVehicle, mode: str | None) -> int:
         return MAV_RESULT_ACCEPTED
     beh = v.dialect.behaviour(mode)
     if beh == GUIDED and v.dialect.is_px4 and not setpoints_fresh(v, 0.5):
-        telemetry.statustext(v, "Switching to Offboard is currently not available", M.MAV_SEVERITY_CRITICAL)
+        telemetry.statustext(v, "Switching to mode 'Offboard' is currently not possible", M.MAV_SEVERITY_CRITICAL)
         return MAV_RESULT_TEMPORARILY_REJECTED
     if beh == MISSION and not guidance.mission_items(v):
         return MAV_RESULT_DENIED if v.dialect.is_px4 else MAV_RESULT_FAILED
@@ -138,17 +138,22 @@ def arm(v: MockVehicle, force: bool) -> int:
         return MAV_RESULT_ACCEPTED
     reason = None
     if not force:
+        # the injected fault is what PX4 SITL refused a companion with no GCS heartbeat for
         if v.faults.reject_arm:
-            reason = "Arming denied (injected fault)"
+            reason = "PreArm: Arming denied (injected fault)" if not v.dialect.is_px4 else \
+                "Preflight Fail: No connection to the GCS"
         elif v.faults.gps_glitching(v._sim_time_s):
-            reason = "PreArm: GPS glitch" if not v.dialect.is_px4 else "Arming denied: GPS position jump"
+            reason = "PreArm: GPS glitch" if not v.dialect.is_px4 else \
+                "Preflight Fail: GPS Horizontal Position Error too high"
         elif not v.dialect.allows_arming(v._mode):
-            reason = f"Arming denied: mode {v._mode} not armable" if v.dialect.is_px4 else \
+            reason = "Preflight Fail: Mode not suitable for arming" if v.dialect.is_px4 else \
                 "PreArm: Mode not armable"
         elif v.dialect.is_px4 and v._mode == "OFFBOARD" and not setpoints_fresh(v, 0.5):
-            reason = "Arming denied: no offboard setpoints"
+            reason = "Preflight Fail: No offboard signal"
     if reason is not None:
         telemetry.statustext(v, reason, M.MAV_SEVERITY_CRITICAL)
+        if v.dialect.is_px4:  # Commander.cpp: the refusal after the failing check
+            telemetry.statustext(v, "Arming denied: Resolve system health failures first", M.MAV_SEVERITY_CRITICAL)
         return MAV_RESULT_TEMPORARILY_REJECTED if v.dialect.is_px4 else MAV_RESULT_FAILED
     v._armed = True
     v._armed_at_s = v._sim_time_s
@@ -174,11 +179,21 @@ def disarm(v: MockVehicle, reason: str = "", force: bool = True) -> int:
     v._takeoff_alt_m = None
     v._target = None
     v._gcs_failsafe = False
-    telemetry.statustext(v, "Disarming motors" if not v.dialect.is_px4 else "Disarmed", M.MAV_SEVERITY_INFO)
+    telemetry.statustext(v, "Disarming motors" if not v.dialect.is_px4 else f"Disarmed by {_px4_disarm_reason(reason)}",
+                         M.MAV_SEVERITY_INFO)
     if v._log is not None:
         v._log.write({"event": "disarmed", "t_s": v._sim_time_s, "reason": reason})
     v._state_changed()
     return MAV_RESULT_ACCEPTED
+
+
+def _px4_disarm_reason(reason: str) -> str:
+    """PX4's arm_disarm_reason_t word for why the mock disarmed."""
+    if reason == "command":
+        return "external command"
+    if reason.startswith("auto disarm"):
+        return "landing" if "landing" in reason else "preflight inaction"
+    return "failsafe"
 
 
 def setpoints_fresh(v: MockVehicle, window_s: float) -> bool:

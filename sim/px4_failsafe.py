@@ -17,6 +17,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable
 
+from .events import FAILSAFE_ACTION_WORD
+
 OFFBOARD = "OFFBOARD"
 FAILSAFE_DELAY_S = 0.95      # after COM_OF_LOSS_T, before the action (observed total 1.9-2.0 s)
 REGAIN_STREAM_S = 0.5        # a resumed stream must last this long before OFFBOARD is re-entered
@@ -94,22 +96,25 @@ class Px4Failsafe:
     def _act(self, x: FailsafeInputs) -> None:
         self._lost_at_s = None
         act = x.loss_action
-        self._notify("Failsafe: offboard signal lost")
         self.events.append((x.t_s, f"offboard lost, action {act}"))
         if act in (6, 7):
+            self._notify("Failsafe activated: switching to Hold")
             self._set_mode("AUTO.LOITER", "offboard loss")
             self._disarm("offboard loss")
             return
         if x.on_ground:
+            self._notify("Failsafe activated: switching to Hold")
             self._set_mode("AUTO.LOITER", "offboard loss")  # not flying: hold (auto-disarm follows)
             self._failsafe_mode = "AUTO.LOITER"
             return
         explicit = {3: "AUTO.RTL", 4: "AUTO.LAND", 5: "AUTO.LOITER"}.get(act)
         if explicit is not None:
+            self._notify(f"Failsafe activated: switching to {FAILSAFE_ACTION_WORD[explicit]}")
             self._set_mode(explicit, "offboard loss")
             self._user_mode = explicit  # PX4 makes it the user's intended mode: it stays
             return
         # 0 Position, 1 Altitude, 2 Stabilized (and unknown values) need RC: PX4 falls back to Return
+        self._notify("Failsafe activated: switching to RTL")
         self._set_mode("AUTO.RTL", "offboard loss")
         self._failsafe_mode = "AUTO.RTL"
 

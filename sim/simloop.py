@@ -125,7 +125,8 @@ def periodic(v: MockVehicle) -> None:
     edge = v.faults.glitch_edge(t)
     if edge is not None:  # ArduCopter events.cpp gpsglitch_check texts; PX4 reports the position jump
         if v.dialect.is_px4:
-            text = "Preflight Fail: GPS position jump" if edge == "start" else None  # PX4: no "cleared" text
+            # PX4's estimator check (a 25 m accuracy is over EKF2_REQ_EPH); it sends no "cleared" text
+            text = "GPS Horizontal Position Error too high" if edge == "start" else None
         else:
             text = "GPS Glitch or Compass error" if edge == "start" else "Glitch cleared"
         if text is not None:

@@ -19,7 +19,7 @@ from . import failsafes, guidance, modes
 from .dialects import GUIDED, LAND, MISSION, RTL, TAKEOFF
 from .faults import PX4_AT_REST_CLEARS_AFTER_ARM_S
 from .events import (MSG_ID_CURRENT_EVENT_SEQUENCE, MSG_ID_LINK_NODE_STATUS, MSG_ID_TIME_ESTIMATE_TO_TARGET,
-                     event_for_statustext, pack_current_mode, pack_link_node_status, pack_time_estimate_to_target)
+                     events_for_statustext, pack_current_mode, pack_link_node_status, pack_time_estimate_to_target)
 
 if TYPE_CHECKING:
     from .vehicle import MockVehicle
@@ -55,10 +55,8 @@ def statustext(v: MockVehicle, text: str, severity: int) -> None:
         v._send_msg(msg)
         return
     v._send_msg(msg, only=v._link.gcs_peers.is_gcs)
-    spec = event_for_statustext(text)
-    if spec is not None:
-        args = (v.dialect.custom_mode(v._mode),) if spec.args_format else ()
-        v._send_msg(v._px4_extras.event(spec, boot_ms(v), args))
+    for spec in events_for_statustext(text):
+        v._send_msg(v._px4_extras.event(spec, boot_ms(v), v.dialect.custom_mode(v._mode)))
 
 
 def messages_for(v: MockVehicle, mid: int) -> list[Any]:

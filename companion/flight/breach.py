@@ -6,8 +6,10 @@ counts
 - the rise of FENCE_STATUS ``breach_count`` over its first value this flight (ArduPilot streams
   it; PX4 does not);
 - breach reports in the vehicle's texts — ArduPilot's STATUSTEXT ("Fence Breached", "Polygon fence
-  breached") and PX4's EVENT ("Geofence violated"; PX4 sends STATUSTEXT only to ground stations) —
-  counted once per report, since a report may come with or without FENCE_STATUS;
+  breached") and PX4's geofence EVENTs (``check_gf_violation_custom_gf`` "Geofence violation:
+  approaching or outside geofence", and the maximum distance / altitude ones: PX4 sends STATUSTEXT
+  only to ground stations) — counted once per report, since a report may come with or without
+  FENCE_STATUS. A PX4 EVENT is judged by its id, never by its words;
 - entries of the measured track into a raw (not inflated) zone or out of the operating area —
   only for positions the companion trusts (a GPS glitch moves the estimate, not the vehicle).
 
@@ -23,6 +25,7 @@ import re
 import numpy as np
 
 from companion.geo.obstacles import ObstacleSet
+from companion.mavlink.px4_events import GEOFENCE_BREACH_EVENTS
 
 log = logging.getLogger(__name__)
 
@@ -33,6 +36,14 @@ def is_breach_text(text: str) -> bool:
     """True for an autopilot's breach report (not for its "cleared" / "disabled" follow-ups)."""
     t = text.lower()
     return bool(_BREACH_TEXT.search(t)) and "clear" not in t and "disabl" not in t
+
+
+def is_breach_report(vt) -> bool:
+    """A :class:`~companion.mavlink.texts.VehicleText` that reports a breach: a PX4 EVENT by its id
+    (:data:`~companion.mavlink.px4_events.GEOFENCE_BREACH_EVENTS`), a STATUSTEXT by its words."""
+    if vt.event_id is not None:
+        return vt.event_id in GEOFENCE_BREACH_EVENTS
+    return is_breach_text(vt.text)
 
 
 class BreachWatch:
@@ -67,7 +78,7 @@ class BreachWatch:
         """A text listener (:class:`companion.mavlink.texts.VehicleText`: STATUSTEXT or PX4 EVENT)."""
         if self.target is not None and (vt.src_system, vt.src_component) != self.target:
             return
-        if is_breach_text(vt.text):
+        if is_breach_report(vt):
             self.statustext_count += 1
             self.texts.append(vt.text)
             log.error("the vehicle reports a breach: %s", vt.text)

@@ -63,6 +63,18 @@ class ModeChangedByPilot(FlightError):
         )
 
 
+class AutopilotGeofence(FlightError):
+    """The autopilot's own geofence fired (it reported a breach and switched to its fence action):
+    a breach, never a pilot's takeover."""
+
+    exit_code = EXIT_BREACH
+
+    def __init__(self, mode: str, report: str) -> None:
+        self.mode = mode
+        self.report = report
+        super().__init__(f'the autopilot\'s geofence fired: "{report}", then {mode}; the companion stopped commanding')
+
+
 class LinkLost(FlightError):
     """The vehicle's heartbeat stopped and the link-loss rule says abort."""
 

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 from companion import defaults
-from companion.flight.errors import LinkLost, ModeChangedByPilot, NotReady
+from companion.flight.errors import AutopilotGeofence, LinkLost, ModeChangedByPilot, NotReady
 from companion.flight.vehicle import recent_wall_s
 
 log = logging.getLogger(__name__)
@@ -132,6 +132,8 @@ class TakeoverWatch:
         self.link_lost = False
         self.mode_seen: str | None = None
         self.failsafe_mode: str | None = None
+        #: (mode, report): the autopilot's own geofence switched the vehicle to ``mode`` after ``report``.
+        self.geofence: tuple[str, str] | None = None
 
     @property
     def armed(self) -> bool:
@@ -164,6 +166,14 @@ class TakeoverWatch:
                 best = length if best is None else max(best, length)
         return best
 
+    def _breach_report(self) -> str | None:
+        """The vehicle's breach report of the last ``outage_window_s``, if any."""
+        v = self.vehicle
+        b = getattr(v, "last_breach_report", None)
+        if b is None or time.monotonic() - b[0] > recent_wall_s(self.cfg.outage_window_s, v.time_scale):
+            return None
+        return b[1]
+
     def on_message(self, m) -> None:
         v = self.vehicle
         if not self.armed or m.get_type() != "HEARTBEAT" or v.target is None:
@@ -171,10 +181,17 @@ class TakeoverWatch:
         if (m.get_srcSystem(), m.get_srcComponent()) != v.target:
             return
         mode = v.dialect.decode_mode(m.custom_mode)
-        if mode == v.dialect.guided_mode or self.mode_seen is not None or self.failsafe_mode is not None:
+        if (mode == v.dialect.guided_mode or self.mode_seen is not None or self.failsafe_mode is not None
+                or self.geofence is not None):
             return
         if self.link_lost:
             return  # the guard decides when the link returns
+        report = self._breach_report()
+        if report is not None:
+            self.geofence = (mode, report)
+            v.control.autopilot_failsafe(f"the autopilot's geofence: {report} -> {mode}")
+            log.error("%s after the vehicle reported %r: the autopilot's geofence, not a pilot", mode, report)
+            return
         gap = self.after_outage()
         if gap is not None and mode in v.dialect.failsafe_modes:
             self.failsafe_mode = mode
@@ -229,6 +246,8 @@ async def guard(vehicle, watch: TakeoverWatch, cfg: FailsafeConfig, on_event=Non
     lost_since: float | None = None
     while True:
         await asyncio.sleep(poll_s)
+        if watch.geofence is not None:
+            raise AutopilotGeofence(*watch.geofence)
         if watch.mode_seen is not None:
             raise ModeChangedByPilot(watch.mode_seen, vehicle.dialect.guided_mode)
         if watch.failsafe_mode is not None and lost_since is None:

@@ -24,6 +24,7 @@ from typing import Any, Callable
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
+from companion.flight.breach import is_breach_report
 from companion.flight.dialects import ARDUPILOT, Dialect
 from companion.flight.errors import NotReady
 from companion.flight.target_ledger import TargetLedger
@@ -88,6 +89,9 @@ class VehicleTelemetry:
         #: When the vehicle last said one of its link-loss failsafes fired ("Failsafe: offboard signal
         #: lost", "GCS Failsafe" ...), monotonic s — its own word that a mode change is the link's doing.
         self.last_failsafe_text: float | None = None
+        #: The vehicle's latest breach report (monotonic s, its text): a mode change right after it is
+        #: the autopilot's geofence action (PX4 GF_ACTION, ArduPilot FENCE_ACTION), not a pilot.
+        self.last_breach_report: tuple[float, str] | None = None
         #: Proximity sensing (attach_sensors): the pose history, the readings' sink, and the other
         #: components of the vehicle's system whose sensor messages are accepted.
         self.pose: PoseHistory | None = None
@@ -193,8 +197,16 @@ class VehicleTelemetry:
     def _on_text(self, vt) -> None:
         if self.target is not None and (vt.src_system, vt.src_component) != self.target:
             return
-        if FAILSAFE_TEXT.search(vt.text):
+        if is_breach_report(vt):
+            self.last_breach_report = (vt.monotonic_s, vt.text)
+        elif FAILSAFE_TEXT.search(vt.text) and not self._breach_recent(vt.monotonic_s):
             self.last_failsafe_text = vt.monotonic_s
+
+    def _breach_recent(self, now_monotonic: float, window_s: float = 5.0) -> bool:
+        """A breach report within ``window_s`` vehicle seconds: PX4's "Failsafe activated: switching to
+        Hold" after it is its geofence action, not a link-loss failsafe."""
+        b = self.last_breach_report
+        return b is not None and now_monotonic - b[0] <= window_s / max(self.time_scale, 1e-9)
 
     def latest_statustext(self, since_monotonic: float = 0.0) -> str:
         """The newest reason the vehicle gave since ``since_monotonic``: a STATUSTEXT or, from PX4 (which

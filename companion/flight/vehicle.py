@@ -67,6 +67,11 @@ def recent_wall_s(window_s: float, time_scale: float) -> float:
 TAKEOFF_ATTEMPTS = 5
 
 
+
+def _arming_refused(exc: Exception) -> bool:
+    """The vehicle answered our arm command with a refusal (it never armed)."""
+    return isinstance(exc, CommandRejected) and exc.command == "MAV_CMD_COMPONENT_ARM_DISARM"
+
 class Vehicle(SetpointStreamer):
     """The autopilot on the other end of ``link``. Call :meth:`wait_ready` first.
 
@@ -142,9 +147,12 @@ class Vehicle(SetpointStreamer):
                 # 10 s, PX4 COM_DISARM_PRFLT; PX4 also after an offboard loss on the ground): a lossy
                 # link or an outage can delay our next command past it. Armed again from the start,
                 # a bounded number of times; anything else is final.
-                if attempt == TAKEOFF_ATTEMPTS or loop.time() > deadline or not await self._disarmed_on_ground():
+                # A refusal to arm is final: the vehicle never armed, and its reason will not pass by itself.
+                if (attempt == TAKEOFF_ATTEMPTS or loop.time() > deadline or _arming_refused(exc)
+                        or not await self._disarmed_on_ground()):
                     raise
-                log.warning("takeoff: the vehicle disarmed on the ground before climbing (%s); arming again", exc)
+                log.warning("takeoff: the vehicle armed, then disarmed on the ground before climbing (%s); "
+                            "arming again", exc)
         self.control.take("takeoff done")
 
     async def _climb(self, alt_m: float, deadline: float) -> None:

@@ -19,6 +19,7 @@ from companion.flight.telemetry import VehicleTelemetry
 from companion.flight.trust import TrustConfig
 from companion.mavlink.errors import LinkTimeout
 from companion.mavlink.link import Link
+from companion.mavlink.receive import is_generic_refusal
 
 log = logging.getLogger("companion.flight.vehicle")  # the Vehicle's log records keep their name
 
@@ -89,9 +90,21 @@ class VehicleCommands(VehicleTelemetry):
                         temp_retries -= 1
                         await asyncio.sleep(max(1.0 / self.time_scale, 0.2))
                         break
-                    await asyncio.sleep(0.05)  # a STATUSTEXT explaining the refusal often follows the ACK
-                    raise CommandRejected(name, ack.result, result_name(ack.result), self.latest_statustext(t_sent - 0.5))
+                    raise CommandRejected(name, ack.result, result_name(ack.result), await self._refusal_reason(t_sent - 0.5))
         self._raise_no_ack(name, timeout_s, retries + 1)
+
+    async def _refusal_reason(self, since_monotonic: float, wait_s: float = 0.5) -> str:
+        """Why the vehicle refused: its most informative text since ``since_monotonic``. The text often
+        follows the ACK, and PX4's failed check may follow its generic refusal: wait up to ``wait_s``
+        (wall seconds) for a specific one."""
+        loop = asyncio.get_running_loop()
+        end = loop.time() + wait_s
+        await asyncio.sleep(0.05)
+        while True:
+            vt = self.link.latest_vehicle_text(since_monotonic, max_severity=mav2.MAV_SEVERITY_WARNING)
+            if (vt is not None and not is_generic_refusal(vt)) or loop.time() >= end:
+                return self.latest_statustext(since_monotonic)
+            await asyncio.sleep(0.05)
 
     def _raise_no_ack(self, name: str, timeout_s: float, attempts: int) -> NoReturn:
         signing = self.link.mav.signing

@@ -9,16 +9,17 @@ destination_system u8, log_levels u8, arguments u8[40]; MAVLink 2 trims trailing
 
 An event id is PX4's ``events::ID(name)``: the low 24 bits of the 32-bit FNV-1a hash of the
 event's name, with the component id 1 ("autopilot") in the top 8 bits (:func:`px4_event_id`).
-The texts come from PX4's sources; extend :data:`EVENTS` with :func:`event_spec` lines. An id
-not in the table reads "PX4 event 0x%08x" (the full texts live in the component metadata
-PX4 serves over MAVLink FTP, which the companion does not download).
+Texts and argument types come from PX4's own event metadata
+(:mod:`companion.mavlink.px4_event_catalog`: every event PX4 main defines, 388 of them); an id
+not in it reads "PX4 event 0x%08x".
 """
 
 from __future__ import annotations
 
-import re
 import struct
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+
+from companion.mavlink.px4_event_catalog import default_catalog
 
 #: MAVLink message id of EVENT.
 EVENT_MSG_ID = 410
@@ -38,76 +39,15 @@ def px4_event_id(name: str) -> int:
     return (h & 0xFFFFFF) | (1 << 24)
 
 
-@dataclass(frozen=True, slots=True)
-class EventSpec:
-    """One known event: its PX4 name, text with ``{1}``, ``{2}`` … placeholders (PX4's syntax,
-    optionally ``{1:.1m}``: one decimal, unit m), and the struct format of its arguments."""
+#: PX4's geofence violation reports (commander/HealthAndArmingChecks/checks/geofenceCheck.cpp): sent
+#: as health reports while the vehicle is outside (or, with GF_PREDICT, about to leave) its fence.
+GEOFENCE_BREACH_EVENTS = frozenset(
+    px4_event_id(n) for n in ("check_gf_violation_custom_gf", "check_gf_violation_max_hor_dist",
+                              "check_gf_violation_max_alt"))
 
-    name: str
-    text: str
-    args: str = ""
-    enums: dict[int, dict[int, str]] = field(default_factory=dict)
-
-    @property
-    def id(self) -> int:
-        return px4_event_id(self.name)
-
-
-#: PX4 navigation states (``navigation_mode_t`` in events), for the placeholders that carry one.
-NAV_STATES = {
-    0: "Manual", 1: "Altitude", 2: "Position", 3: "Mission", 4: "Hold", 5: "Return", 6: "Position Slow",
-    10: "Acro", 12: "Descend", 13: "Termination", 14: "Offboard", 15: "Stabilized", 17: "Takeoff",
-    18: "Land", 19: "Follow Target", 20: "Precision Land", 21: "Orbit", 22: "VTOL Takeoff",
-}
-
-_SPECS = (
-    # arming refusals (Commander / health and arming checks)
-    EventSpec("commander_arm_denied_resolve_failures", "Arming denied: Resolve system health failures first"),
-    EventSpec("check_rc_dl_no_dllink", "No connection to the ground control station"),
-    EventSpec("check_modes_offboard_signal", "No offboard signal"),
-    EventSpec("check_modes_global_pos", "No valid global position estimate"),
-    EventSpec("check_modes_local_pos", "No valid local position estimate"),
-    EventSpec("check_modes_home_position", "Home position not set"),
-    EventSpec("check_modes_mission", "No valid mission available"),
-    EventSpec("check_modes_manual_control", "No manual control input"),
-    EventSpec("commander_arm_denied_throttle_center", "Arming denied: throttle above center"),
-    EventSpec("commander_arm_denied_calibrating", "Arming denied: calibrating"),
-    EventSpec("commander_transition_denied", "Arming state transition denied: {1} to {2}", "<BB"),
-    # mode changes
-    EventSpec("commander_modeswitch_not_avail", "Switching to mode '{2}' is currently not possible", "<IB",
-              {2: NAV_STATES}),
-    EventSpec("commander_rc_override", "Pilot took over using sticks"),
-    EventSpec("commander_failsafe_enter_generic_hold", "Failsafe activated: switching to action {2} in {3} s", "<IBH"),
-    # flight
-    EventSpec("commander_takeoff_detected", "Takeoff detected"),
-    EventSpec("commander_landing_detected", "Landing detected"),
-    EventSpec("navigator_takeoff_default_alt", "Using default takeoff altitude: {1:.2m}", "<f"),
-    EventSpec("navigator_mis_no_pos_lock", "Not yet ready for mission, no position lock"),
-    EventSpec("navigator_reposition_outside_geofence", "Reposition is outside geofence"),
-)
-
-#: Names the mock vehicle (sim/events.py) uses where PX4's own are not modelled one to one: the
-#: same hash scheme, so loopback flights show the mock's reasons. Kept apart from PX4's names.
-_MOCK_SPECS = (
-    EventSpec("arming_denied_health", "Arming denied: Resolve system health failures first"),
-    EventSpec("arming_denied_gps_jump", "Arming denied: GPS position jump"),
-    EventSpec("arming_denied_mode", "Arming denied: mode {1} not armable", "<I"),
-    EventSpec("arming_denied_no_offboard", "Arming denied: no offboard setpoints"),
-    EventSpec("offboard_not_available", "Switching to Offboard is currently not available"),
-    EventSpec("takeoff_denied_disarmed", "Takeoff denied: disarmed"),
-    EventSpec("disarming_denied_not_landed", "Disarming denied: not landed"),
-    EventSpec("failsafe_offboard_lost", "Failsafe: offboard signal lost"),
-    EventSpec("failsafe_datalink_lost", "Failsafe: no datalink"),
-    EventSpec("datalink_regained", "Data link regained"),
-    EventSpec("geofence_violated", "Geofence violated"),
-    EventSpec("battery_low", "Low battery level!"),
-    EventSpec("preflight_gps_jump", "Preflight Fail: GPS position jump"),
-    EventSpec("armed_by_command", "Armed by external command"),
-    EventSpec("disarmed", "Disarmed"),
-)
-
-#: Known events by id. Extend with ``EVENTS[spec.id] = spec``.
-EVENTS: dict[int, EventSpec] = {s.id: s for s in (*_SPECS, *_MOCK_SPECS)}
+#: PX4's generic arming refusal ("Arming denied: Resolve system health failures first"): the specific
+#: reason is the health or arming check event sent beside it.
+GENERIC_REFUSAL_EVENTS = frozenset(px4_event_id(n) for n in ("commander_arm_denied_resolve_failures",))
 
 
 @dataclass(frozen=True, slots=True)
@@ -136,40 +76,13 @@ class Px4Event:
 
     @property
     def name(self) -> str | None:
-        spec = EVENTS.get(self.id)
+        spec = default_catalog().get(self.id)
         return spec.name if spec else None
 
 
-_PLACEHOLDER = re.compile(r"\{(\d+)(?::([^}]*))?\}")
-
-
 def event_text(event_id: int, arguments: bytes) -> str:
-    """The user text of an event: the table's, with its arguments, else "PX4 event 0x%08x"."""
-    spec = EVENTS.get(event_id)
-    if spec is None:
-        return f"PX4 event 0x{event_id:08x}"
-    if not spec.args:
-        return spec.text
-    try:
-        values = struct.unpack_from(spec.args, arguments.ljust(40, b"\0"))
-    except struct.error:
-        return spec.text
-
-    def fill(m: re.Match[str]) -> str:
-        i = int(m.group(1))
-        if not 1 <= i <= len(values):
-            return m.group(0)
-        v = values[i - 1]
-        if i in spec.enums:
-            return spec.enums[i].get(v, str(v))
-        fmt = m.group(2) or ""
-        fm = re.fullmatch(r"\.(\d)(.*)", fmt)
-        if fm and isinstance(v, (int, float)):
-            unit = fm.group(2)
-            return f"{v:.{fm.group(1)}f}" + (f" {unit}" if unit else "")
-        return str(v)
-
-    return _PLACEHOLDER.sub(fill, spec.text)
+    """The user text of an event (PX4's metadata, arguments filled in), else "PX4 event 0x%08x"."""
+    return default_catalog().text(event_id, arguments)
 
 
 def decode_event(payload: bytes, src_system: int = 0, src_component: int = 0) -> Px4Event | None:

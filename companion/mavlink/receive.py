@@ -24,7 +24,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from companion.mavlink.config import LinkConfig
 from companion.mavlink.errors import LinkTimeout
 from companion.mavlink.frames import crc_ok, parse_header
-from companion.mavlink.px4_events import EVENT_MSG_ID, Px4Event, decode_event
+from companion.mavlink.px4_events import EVENT_MSG_ID, GENERIC_REFUSAL_EVENTS, Px4Event, decode_event
 from companion.mavlink.target_lock import LinkTargetLock
 from companion.mavlink.texts import StatustextAssembler, VehicleText
 from companion.mavlink.transport import _add
@@ -35,6 +35,17 @@ log = logging.getLogger("companion.mavlink.link")  # the link's log records keep
 _MAX_SEQ_STREAMS = 4096
 _MAX_UNKNOWN_IDS = 256
 _TEXTS_KEPT = 64
+
+
+#: Refusal texts that name no cause (PX4's STATUSTEXT twin of commander_arm_denied_resolve_failures).
+_GENERIC_REFUSAL_TEXTS = ("Arming denied: Resolve system health failures first",)
+
+
+def is_generic_refusal(vt: VehicleText) -> bool:
+    """A refusal that only says "something failed" (the specific reason is another text)."""
+    if vt.event_id is not None:
+        return vt.event_id in GENERIC_REFUSAL_EVENTS
+    return vt.text.strip() in _GENERIC_REFUSAL_TEXTS
 
 
 class LinkReceiver(LinkTargetLock):
@@ -223,15 +234,26 @@ class LinkReceiver(LinkTargetLock):
         """Call ``fn(event)`` for every decoded PX4 EVENT; returns a remover."""
         return _add(self._event_listeners, fn)
 
-    def latest_text(self, since_monotonic: float = 0.0, max_severity: int = mavlink2.MAV_SEVERITY_DEBUG) -> str:
-        """The newest text (STATUSTEXT or EVENT) of the target's system received at or after
-        ``since_monotonic`` with severity <= ``max_severity``; "" if none. For refusal reasons."""
+    def latest_vehicle_text(self, since_monotonic: float = 0.0,
+                            max_severity: int = mavlink2.MAV_SEVERITY_DEBUG) -> VehicleText | None:
+        """The most informative text (STATUSTEXT or EVENT) of the target's system received at or after
+        ``since_monotonic`` with severity <= ``max_severity``; None if none. For refusal reasons: the
+        newest specific one — PX4 sends its generic "Arming denied: Resolve system health failures
+        first" before or after the check that failed, and that check is the reason."""
+        generic = None
         for vt in reversed(self.texts):
             if vt.monotonic_s < since_monotonic:
                 break
             if vt.severity <= max_severity and (self.target is None or vt.src_system == self.target[0]):
-                return vt.text
-        return ""
+                if not is_generic_refusal(vt):
+                    return vt
+                generic = generic or vt
+        return generic
+
+    def latest_text(self, since_monotonic: float = 0.0, max_severity: int = mavlink2.MAV_SEVERITY_DEBUG) -> str:
+        """:meth:`latest_vehicle_text`'s text, "" if none."""
+        vt = self.latest_vehicle_text(since_monotonic, max_severity)
+        return "" if vt is None else vt.text
 
     async def recv_match(
         self, types: str | tuple[str, ...] | None = None, cond: Callable[[Any], bool] | None = None, timeout_s: float = 5.0

@@ -29,12 +29,18 @@ def test_fence_status_counts_the_rise_over_the_first_value():
 
 
 def test_texts_and_track_entries():
+    from companion.mavlink.px4_events import px4_event_id
     from companion.mavlink.texts import VehicleText
 
     w = _watch()
     w.on_text(VehicleText(0.0, 2, "Fence Breached", 1, 1))
-    w.on_text(VehicleText(0.0, 2, "Geofence violated", 1, 1, source="EVENT", event_id=1))
+    gf = px4_event_id("check_gf_violation_custom_gf")
+    w.on_text(VehicleText(0.0, 3, "Geofence violation: approaching or outside geofence", 1, 1, source="EVENT",
+                          event_id=gf))
     w.on_text(VehicleText(0.0, 6, "Glitch cleared", 1, 1))
+    # a PX4 EVENT is judged by its id: a mission check's words are no breach of the vehicle
+    w.on_text(VehicleText(0.0, 3, "Geofence violation for mission", 1, 1, source="EVENT",
+                          event_id=px4_event_id("navigator_mis_geofence_violation")))
     assert w.statustext_count == 2
     assert not w.on_position(np.array([5.0, 5.0]))
     assert w.on_position(np.array([15.0, 15.0]))       # entry

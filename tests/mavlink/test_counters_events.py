@@ -82,14 +82,18 @@ def test_px4_event_ids_match_px4s_hash():
     # events::ID(name) = (FNV-1a 32 & 0xFFFFFF) | 1 << 24
     assert pe.px4_event_id("check_rc_dl_no_dllink") & 0xFFFFFF == 6801787
     assert pe.px4_event_id("commander_arm_denied_resolve_failures") >> 24 == 1
-    assert len(pe.EVENTS) == len({s.name for s in pe.EVENTS.values()})
+    assert pe.px4_event_id("check_gf_violation_custom_gf") == 0x01022EAB  # as PX4 main sent it
 
 
 def test_event_texts_and_arguments():
     nid = pe.px4_event_id("navigator_takeoff_default_alt")
     assert pe.event_text(nid, struct.pack("<f", 2.5)) == "Using default takeoff altitude: 2.50 m"
     mid = pe.px4_event_id("commander_modeswitch_not_avail")
-    assert pe.event_text(mid, struct.pack("<IB", 0x060000, 14)) == "Switching to mode 'Offboard' is currently not possible"
+    # navigation_mode_t (PX4's events enum, not vehicle_status' nav_state): 7 is Offboard
+    assert pe.event_text(mid, struct.pack("<IB", 0x060000, 7)) == "Switching to mode 'Offboard' is currently not possible"
+    assert pe.event_text(0x01022EAB, b"") == "Geofence violation: approaching or outside geofence"
+    fid = pe.px4_event_id("commander_failsafe_enter")
+    assert pe.event_text(fid, struct.pack("<IBB", 0, 6, 2)) == "GCS connection loss: switching to RTL"
     assert pe.event_text(0x0100ABCD, b"") == "PX4 event 0x0100abcd"
     ev = pe.decode_event(pe.encode_event_payload(nid, 77, 5, 0x62, struct.pack("<f", 1.0)).rstrip(b"\0"))
     assert (ev.id, ev.event_time_boot_ms, ev.sequence, ev.external_level, ev.internal_level) == (nid, 77, 5, 2, 6)

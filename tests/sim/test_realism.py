@@ -18,7 +18,7 @@ from pymavlink.dialects.v20 import ardupilotmega, development
 from pymavlink.generator.mavcrc import x25crc
 
 from sim import dynamics as dyn
-from sim.events import CRC_EXTRA, EVENTS, event_for_statustext, event_id
+from sim.events import CRC_EXTRA, EVENTS, event_id, events_for_statustext
 from sim.log import read_log
 from sim.tracking import ARDUPILOT_TRACKING, PX4_TRACKING, Tracker
 
@@ -375,8 +375,8 @@ def test_px4_statustext_only_to_gcs_events_to_everyone(threaded_vehicle, client_
     # OFFBOARD without a setpoint stream: refused with a reason
     onboard.m.mav.command_long_send(1, 1, MAV.MAV_CMD_DO_SET_MODE, 0, 1, 6, 0, 0, 0, 0, 0)
     got = _collect(onboard, ["COMMAND_ACK", "STATUSTEXT", "UNKNOWN_410"], 2.0)
-    spec = event_for_statustext("Switching to Offboard is currently not available")
-    assert spec is not None and spec.id == event_id("offboard_not_available")
+    (spec,) = events_for_statustext("Switching to mode 'Offboard' is currently not possible")
+    assert spec.id == event_id("commander_modeswitch_not_avail")
     assert any(m.get_type() == "COMMAND_ACK" and m.result == MAV.MAV_RESULT_TEMPORARILY_REJECTED for m in got)
     assert spec.id in _event_ids(got)
     assert not any(m.get_type() == "STATUSTEXT" for m in got)  # the onboard controller gets no STATUSTEXT
@@ -442,8 +442,9 @@ def test_px4_does_not_stream_fence_status_and_reports_breach_by_event(threaded_v
             while v.breach_count < 1 and time.monotonic() < deadline:
                 got += _collect(c, ["UNKNOWN_410", "FENCE_STATUS"], 0.2)
             got += _collect(c, ["UNKNOWN_410", "FENCE_STATUS"], 2.0)
-    spec = event_for_statustext("Geofence violated")
-    assert spec is not None and spec.id in _event_ids(got), (v._px4_extras.sent, [m.get_type() for m in got])
+    (spec,) = events_for_statustext("Geofence violation: approaching or outside geofence")
+    assert spec.id == 0x01022EAB  # check_gf_violation_custom_gf, as PX4 main sent it
+    assert spec.id in _event_ids(got), (v._px4_extras.sent, [m.get_type() for m in got])
     assert not any(m.get_type() == "FENCE_STATUS" for m in got)
 
 
@@ -508,3 +509,4 @@ def test_docs_event_table_matches_the_mock():
     doc = (Path(__file__).resolve().parents[2] / "docs" / "sim.md").read_text(encoding="utf-8")
     for e in EVENTS:
         assert f"| {e.id} | 0x{e.id:08X} | `{e.name}` | {e.text} | {e.level} |" in doc, e.name
+    assert "geofence_violated" not in doc  # a name PX4 never sends
