@@ -47,7 +47,7 @@ ARDUPILOT_DEFAULTS: dict[str, tuple[float, int]] = {
 PX4_DEFAULTS: dict[str, tuple[float, int]] = {
     "MAV_SYS_ID": (1, MAV_PARAM_TYPE_INT32),
     "MIS_TAKEOFF_ALT": (2.5, MAV_PARAM_TYPE_REAL32),
-    "MPC_XY_VEL_MAX": (5.0, MAV_PARAM_TYPE_REAL32),
+    "MPC_XY_VEL_MAX": (12.0, MAV_PARAM_TYPE_REAL32),   # PX4's defaults: the limit 12 m/s, the cruise 5
     "MPC_XY_CRUISE": (5.0, MAV_PARAM_TYPE_REAL32),
     "MPC_Z_VEL_MAX_UP": (2.5, MAV_PARAM_TYPE_REAL32),
     "MPC_Z_VEL_MAX_DN": (1.5, MAV_PARAM_TYPE_REAL32),

@@ -19,5 +19,5 @@ def print_summary(result: MissionResult, extra: dict | None = None, file: TextIO
     console = Console(file=file or sys.stdout)
     t = Table(title="Beeline flight", show_header=False)
     for k, v in {**result.summary(), **(extra or {})}.items():
-        t.add_row(k, str(v))
+        t.add_row(k, "—" if v is None else str(v))
     console.print(t)

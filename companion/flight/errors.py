@@ -72,7 +72,8 @@ class AutopilotGeofence(FlightError):
     def __init__(self, mode: str, report: str) -> None:
         self.mode = mode
         self.report = report
-        super().__init__(f'the autopilot\'s geofence fired: "{report}", then {mode}; the companion stopped commanding')
+        super().__init__(f'the autopilot\'s geofence fired: "{report}"; it switched to {mode} (its fence action); '
+                         'the companion stopped commanding')
 
 
 class LinkLost(FlightError):

@@ -43,7 +43,7 @@ from companion.flight.errors import (EXIT_BAD_INPUT, EXIT_BREACH, EXIT_INTERRUPT
 from companion.flight.failsafes import guard
 from companion.flight.flightlog import zones_json
 from companion.flight.mission_config import FLIGHT_TRACKING_BUDGET_M, MissionConfig, Then, leg_altitudes
-from companion.flight.mission_result import MissionResult
+from companion.flight.mission_result import LEFT_GROUND_M, MissionResult
 from companion.flight.plan_loop import PlanLoop
 from companion.flight.speed_setting import set_pace
 from companion.geo.frames import LocalFrame
@@ -307,6 +307,8 @@ class MissionRunner(PlanLoop):
             except FlightError:
                 continue
             trusted = v.trust.reason(v.vehicle_time_s()) is None
+            if v.state.armed and not self.result.left_ground and v.altitude_m() > LEFT_GROUND_M:
+                self.result.left_ground = True
             if trusted and v.state.armed and self.breach.on_position(p):
                 self._event("track_breach", pos_ne=p)
             if not self._track or math.hypot(p[0] - self._track[-1][0], p[1] - self._track[-1][1]) > 0.05:

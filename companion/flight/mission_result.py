@@ -9,6 +9,10 @@ import numpy as np
 from companion.flight.errors import EXIT_FAILED, EXIT_OK, FlightError
 
 
+#: Above this altitude over home (m), armed, a vehicle has left the ground (GPS/baro noise stays below).
+LEFT_GROUND_M = 1.0
+
+
 @dataclass(slots=True)
 class MissionResult:
     """What happened. ``track_ne`` (K, 2) is the measured track; times in seconds."""
@@ -61,6 +65,9 @@ class MissionResult:
     obstacles_discovered: int = 0
     sensor_readings: int = 0
     fuse_times_s: list[float] = field(default_factory=list)
+    #: Whether the vehicle was ever armed and more than LEFT_GROUND_M above home this flight: a flight
+    #: that never left the ground has no flight time, path, speed or clearance to report.
+    left_ground: bool = False
 
     @property
     def verdict(self) -> str:
@@ -80,18 +87,33 @@ class MissionResult:
         return float(np.percentile(np.add(self.fuse_times_s[-n:], self.plan_times_s[-n:]), q) * 1e3)
 
     def summary(self) -> dict:
+        """The summary's fields; a flight that never left the ground reports None (shown "—") for its
+        flight time, path, speeds and clearance, and says so in ``flight``."""
+        flown = self._flown_summary()
+        if not self.left_ground:
+            flown = {k: None for k in flown}
+        return {**self._summary_head(), **({"flight": "never left the ground"} if not self.left_ground else {}),
+                **flown, **self._summary_tail()}
+
+    def _flown_summary(self) -> dict:
+        return {
+            "path_length_m": round(self.path_length_m, 1), "flight_time_s": round(self.flight_time_s, 1),
+            **({"flight_time_vehicle_s": round(self.flight_time_s * self.time_scale, 1)} if self.time_scale != 1.0 else {}),
+            "takeoff_to_arrival_s": round(self.takeoff_to_arrival_s, 1), "mean_speed_mps": round(self.mean_speed_mps, 2),
+            "min_clearance_m": round(self.min_clearance_m, 2),
+        }
+
+    def _summary_head(self) -> dict:
+        return {"verdict": self.verdict, "reached": self.reached, "breaches": self.breaches,
+                "legs": f"{self.legs_reached}/{self.legs}", "reason": self.reason}
+
+    def _summary_tail(self) -> dict:
         sensed = ({"sensed": f"{self.obstacles_discovered} obstacles from {self.sensor_readings} readings",
                    "fuse_plan_p99_ms": round(self.fuse_plan_ms(99), 2)} if self.sensing else {})
         return {
-            "verdict": self.verdict, "reached": self.reached, "breaches": self.breaches,
-            "legs": f"{self.legs_reached}/{self.legs}", "reason": self.reason,
-            "path_length_m": round(self.path_length_m, 1), "flight_time_s": round(self.flight_time_s, 1),
             "setpoints_sent": self.setpoints_sent, "setpoint_rate_hz": round(self.setpoint_rate_hz, 1),
-            **({"time_scale": self.time_scale, "flight_time_vehicle_s": round(self.flight_time_s * self.time_scale, 1),
-                "setpoint_rate_vehicle_hz": round(self.setpoint_rate_hz / self.time_scale, 1)}
+            **({"time_scale": self.time_scale, "setpoint_rate_vehicle_hz": round(self.setpoint_rate_hz / self.time_scale, 1)}
                if self.time_scale != 1.0 else {}),
-            "takeoff_to_arrival_s": round(self.takeoff_to_arrival_s, 1), "mean_speed_mps": round(self.mean_speed_mps, 2),
-            "min_clearance_m": round(self.min_clearance_m, 2),
             **({"cruise_speed_mps": round(self.speed_mps, 2), "cruise_speed_source": self.speed_source}
                if self.speed_source else {"cruise": "step by step"}),
             "setpoint_interval_p50_ms": round(self.setpoint_interval_ms[0], 1),

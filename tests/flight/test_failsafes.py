@@ -40,7 +40,8 @@ class _FakeVehicle:
 
 def _hb(dialect, mode: str):
     if dialect.is_px4:
-        main, sub = {"AUTO.RTL": (4, 5), "OFFBOARD": (6, 0), "POSCTL": (3, 0), "MANUAL": (1, 0)}[mode]
+        main, sub = {"AUTO.RTL": (4, 5), "AUTO.LOITER": (4, 3), "OFFBOARD": (6, 0), "POSCTL": (3, 0),
+                     "MANUAL": (1, 0)}[mode]
         custom = main << 16 | sub << 24
     else:
         custom = {"GUIDED": 4, "RTL": 6, "LOITER": 5, "STABILIZE": 0}[mode]
@@ -109,3 +110,34 @@ def test_the_vehicle_saying_its_failsafe_fired_is_a_link_event_even_without_a_ga
     w.expect_guided()
     w.on_message(_hb(PX4, "AUTO.RTL"))
     assert w.failsafe_mode == "AUTO.RTL" and w.mode_seen is None
+
+
+def test_px4_geofence_hold_after_its_breach_event_is_the_autopilots_geofence_not_a_pilot():
+    """GF_ACTION 2: PX4 reports check_gf_violation_custom_gf, then goes AUTO.LOITER (no link gap)."""
+    import asyncio
+
+    import pytest
+
+    from companion.flight.errors import AutopilotGeofence
+    from companion.flight.failsafes import guard
+
+    v = _FakeVehicle(PX4)
+    v.last_breach_report = (time.monotonic(), "Geofence violation: approaching or outside geofence")
+    w = TakeoverWatch(v, FailsafeConfig())
+    w.expect_guided()
+    w.on_message(_hb(PX4, "AUTO.LOITER"))
+    assert w.mode_seen is None and w.failsafe_mode is None
+    assert w.geofence == ("AUTO.LOITER", "Geofence violation: approaching or outside geofence")
+    assert v.control.owner is Owner.AUTOPILOT  # the stream stopped; not the pilot's
+    with pytest.raises(AutopilotGeofence) as exc:
+        asyncio.run(guard(v, w, FailsafeConfig()))
+    assert exc.value.exit_code == 8 and "geofence" in str(exc.value)
+
+
+def test_a_mode_change_long_after_a_breach_report_is_still_a_pilot():
+    v = _FakeVehicle(PX4)
+    v.last_breach_report = (time.monotonic() - 60.0, "Geofence violation: approaching or outside geofence")
+    w = TakeoverWatch(v, FailsafeConfig())
+    w.expect_guided()
+    w.on_message(_hb(PX4, "POSCTL"))
+    assert w.mode_seen == "POSCTL" and w.geofence is None

@@ -31,13 +31,23 @@ async def _pace(dialect: str, cfg: CruiseConfig, params: dict | None = None):
 
 @pytest.mark.parametrize("dialect,params,limit,accel", [
     ("ardupilot", {"WPNAV_SPEED": 320.0, "WPNAV_ACCEL": 150.0}, 3.2, 1.5),   # cm/s, cm/s²
-    ("px4", {"MPC_XY_VEL_MAX": 7.0, "MPC_ACC_HOR": 3.0}, 7.0, 3.0),
+    ("px4", {"MPC_XY_VEL_MAX": 7.0, "MPC_XY_CRUISE": 7.0, "MPC_ACC_HOR": 3.0}, 7.0, 3.0),
 ])
 async def test_the_default_pace_is_the_vehicles_own_speed_read_back(dialect, params, limit, accel):
     pace, override = await _pace(dialect, CruiseConfig(), params)
     assert pace.speed_mps == pytest.approx(limit) and pace.limit_mps == pytest.approx(limit)
     assert pace.accel_mps2 == pytest.approx(accel)
     assert override is None  # nothing asked of the vehicle
+
+
+async def test_px4_cruises_at_mpc_xy_cruise_not_at_its_limit():
+    """PX4's defaults: MPC_XY_CRUISE 5 m/s is the cruise, MPC_XY_VEL_MAX 12 m/s the limit (a SITL
+    flight took 12 m/s as the cruise); a cruise setting above the limit is capped."""
+    pace, _ = await _pace("px4", CruiseConfig())
+    assert pace.speed_mps == pytest.approx(5.0) and pace.limit_mps == pytest.approx(12.0)
+    assert "MPC_XY_CRUISE 5 m/s" in pace.source and "MPC_XY_VEL_MAX 12 m/s" in pace.source
+    pace, _ = await _pace("px4", CruiseConfig(), {"MPC_XY_CRUISE": 9.0, "MPC_XY_VEL_MAX": 6.0})
+    assert pace.speed_mps == pytest.approx(6.0) and "capped" in pace.source
 
 
 async def test_speed_is_asked_for_with_do_change_speed():
@@ -47,8 +57,8 @@ async def test_speed_is_asked_for_with_do_change_speed():
 
 
 async def test_a_speed_above_the_vehicles_limit_on_px4_is_flown_at_the_limit():
-    pace, _ = await _pace("px4", CruiseConfig(speed_mps=12.0))
-    assert pace.speed_mps == pytest.approx(5.0)
+    pace, _ = await _pace("px4", CruiseConfig(speed_mps=15.0))
+    assert pace.speed_mps == pytest.approx(12.0)
     assert "capped by MPC_XY_VEL_MAX" in pace.source
     assert np.isfinite(pace.accel_mps2)
 

@@ -36,7 +36,7 @@ async def test_continuous_flight_hands_targets_over_and_keeps_every_segment_clea
     assert res.flight.exit_code == EXIT_OK and res.flight.reached, res.flight.reason
     assert res.breaches == 0
     sm = res.flight.summary()
-    assert sm["cruise_speed_mps"] == pytest.approx(5.0)  # the mock's own WPNAV_SPEED / MPC_XY_VEL_MAX
+    assert sm["cruise_speed_mps"] == pytest.approx(5.0)  # the mock's own WPNAV_SPEED / MPC_XY_CRUISE
     carrots, cycles = _records(log, "carrot"), _records(log, "cycle")
     ahead = [c for c in cycles if c.get("ahead")]
     assert ahead, "no step was planned ahead of the vehicle"

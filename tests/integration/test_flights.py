@@ -90,7 +90,7 @@ async def test_fly_map1_to_the_goal_and_land(map1, dialect, tmp_path):
     sm = res.flight.summary()
     assert sm["min_clearance_m"] == pytest.approx(raw_distance_m(res.flight.track_ne, map1, res.home), abs=0.01)
     assert sm["takeoff_to_arrival_s"] > 0
-    assert 0 < sm["mean_speed_mps"] <= 1.05 * 5.0  # the mock's default WPNAV_SPEED / MPC_XY_VEL_MAX
+    assert 0 < sm["mean_speed_mps"] <= 1.05 * 5.0  # the mock's default WPNAV_SPEED / MPC_XY_CRUISE
 
 
 async def test_fences_from_vehicle_equal_the_file(map1):

@@ -83,6 +83,23 @@ async def test_a_breach_the_vehicle_counts_is_never_success(map1, tmp_path):
     assert res.flight.summary()["verdict"] == "BREACH"
 
 
+async def test_px4_geofence_breach_is_counted_and_its_hold_is_the_autopilots_geofence(map1, tmp_path):
+    """The companion flies without the zones PX4 holds (GF_ACTION 2): PX4 reports
+    check_gf_violation_custom_gf (its only breach report: no FENCE_STATUS, no STATUSTEXT to a
+    companion) and holds (AUTO.LOITER). That is a breach (exit 8, named) and the autopilot's
+    geofence, not a pilot's takeover."""
+    empty = tmp_path / "empty.json"
+    empty.write_text(json.dumps({"frame": "local_ned", "bounds": [-50, -50, 150, 150], "obstacles": []}),
+                     encoding="utf-8")
+    res = await run_demo(map1, "px4", speedup("px4"), mission_cfg=cfg("px4"), fly_overrides={"fences": str(empty)})
+    assert res.breaches > 0
+    assert res.flight.exit_code == EXIT_BREACH, res.flight.reason
+    assert "Geofence violation: approaching or outside geofence" in res.flight.reason, res.flight.reason
+    assert "took over" not in res.flight.reason and res.flight.exit_code != 5
+    assert res.flight.breach_detail["statustext"] >= 1
+    assert res.flight.summary()["verdict"] == "BREACH"
+
+
 @pytest.mark.parametrize("outage_s", [2.5, 4.5])
 async def test_px4_outage_resumes_and_is_not_a_takeover(map1, outage_s):
     """2.5 s: shorter than the link-loss timeout, long enough for PX4's offboard-loss RTL (≈ 1.95 s) —
@@ -155,11 +172,18 @@ async def test_readiness_over_a_slow_link_at_speedup(map1):
     assert res.flight.legs_reached == 1, res.flight.reason
 
 
-async def test_px4_refusal_reason_arrives_as_an_event(map1):
-    """PX4 sends STATUSTEXT only to ground stations: the arm refusal's reason comes as EVENT (id 410)."""
+async def test_px4_refusal_reason_arrives_as_an_event(map1, caplog):
+    """PX4 sends STATUSTEXT only to ground stations: the arm refusal's reason comes as EVENT (id 410).
+    PX4 sends the failing check and its generic "Resolve system health failures first" (the latest):
+    the reason shown is the check; the vehicle never armed, so no retry "after it disarmed", and the
+    summary of a flight that never left the ground has no flight time, path or clearance."""
     res = await run_demo(map1, "px4", speedup("px4"), mission_cfg=cfg("px4"), vehicle_overrides={"reject_arm": True})
     assert res.flight.exit_code == EXIT_REJECTED
-    assert "Arming denied" in res.flight.reason, res.flight.reason
+    assert "No connection to the ground control station" in res.flight.reason, res.flight.reason
+    assert "disarmed on the ground" not in caplog.text
+    sm = res.flight.summary()
+    assert sm["flight"] == "never left the ground"
+    assert sm["flight_time_s"] is None and sm["path_length_m"] is None and sm["min_clearance_m"] is None
 
 
 async def test_takeoff_survives_the_vehicle_disarming_itself_during_an_outage(map1):

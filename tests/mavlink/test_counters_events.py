@@ -179,3 +179,22 @@ async def test_a_datagram_flood_is_bounded_in_bytes():
             link._on_datagram(b"\xfd" * 60_000, ("127.0.0.1", 9))
         assert link.counters.rx_overflow > 0
         assert link._rx_queued_bytes <= 8 << 20
+
+
+
+async def test_the_refusal_reason_is_the_specific_check_not_the_latest_generic_refusal():
+    """PX4 sends the failing check and "Arming denied: Resolve system health failures first" (in
+    either order): the reason is the check, and the generic one only when nothing better came."""
+    from companion.mavlink.receive import is_generic_refusal
+
+    s = Sender(1, 1)
+    specific, generic = pe.px4_event_id("check_rc_dl_no_dllink"), pe.px4_event_id("commander_arm_denied_resolve_failures")
+    async with open_link(cfg()) as link:
+        link.feed(s.heartbeat(autopilot=mav2.MAV_AUTOPILOT_PX4))
+        link.feed(s.raw(410, event_payload(generic, log_levels=0x62), 160))
+        assert link.latest_text() == "Arming denied: Resolve system health failures first"  # nothing better yet
+        link.feed(s.raw(410, event_payload(specific, log_levels=0x63), 160))
+        link.feed(s.raw(410, event_payload(generic, log_levels=0x62), 160))
+        assert link.latest_text() == "No connection to the ground control station"
+        vt = link.latest_vehicle_text()
+        assert vt is not None and vt.event_id == specific and not is_generic_refusal(vt)
