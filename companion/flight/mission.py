@@ -44,6 +44,7 @@ from companion.flight.failsafes import guard
 from companion.flight.flightlog import zones_json
 from companion.flight.mission_config import FLIGHT_TRACKING_BUDGET_M, MissionConfig, Then, leg_altitudes
 from companion.flight.mission_result import LEFT_GROUND_M, MissionResult
+from companion.flight.vehicle import SettleRule
 from companion.flight.plan_loop import PlanLoop
 from companion.flight.speed_setting import set_pace
 from companion.geo.frames import LocalFrame
@@ -259,12 +260,19 @@ class MissionRunner(PlanLoop):
         self.result.reason = "goal reached" if len(self.legs) == 1 else f"all {len(self.legs)} waypoints reached"
         self.result.exit_code = EXIT_OK
         self._event("then", action=cfg.then)
+        land_at = self.legs[-1] if len(self.legs) else None
         if cfg.then == "rtl":
-            await self._return_home()
-        self.watch.own_mode_change()
+            land_at = await self._return_home()
         if cfg.then in ("land", "rtl"):
+            # hold the goal (home) until the vehicle has stopped over it, then LAND: it lands where it stops
+            offset = await v.settle_at(np.asarray(land_at, dtype=float), SettleRule(radius_m=min(cfg.acceptance_m, 0.5)))
+            self._event("settled", offset_m=round(offset, 2))
+            self.watch.own_mode_change()
             await v.land(cfg.land_timeout_s)
+            self.result.touchdown_offset_m = float(np.hypot(*(v.position_ne() - np.asarray(land_at, dtype=float))))
+            self._event("touchdown", offset_m=round(self.result.touchdown_offset_m, 2))
         else:
+            self.watch.own_mode_change()
             await v.hold()
 
     def _cruise_stats(self, r: MissionResult) -> None:
@@ -279,7 +287,7 @@ class MissionRunner(PlanLoop):
             r.takeoff_to_arrival_s = b[0] - a[0]
             r.mean_speed_mps = path_length(r.track_ne[max(a[1] - 1, 0):b[1]]) / r.takeoff_to_arrival_s
 
-    async def _return_home(self) -> None:
+    async def _return_home(self) -> np.ndarray:
         """Fly the planner's route back to home around the zones (not the autopilot's straight RTL)."""
         home = self._home_ne(self._start_ne)
         try:
@@ -295,6 +303,7 @@ class MissionRunner(PlanLoop):
             raise
         self.result.returned_home = True
         self._event("home_reached", goal_ne=home)
+        return home
         self.result.reason += "; returned home around the zones"
 
     # ---------------------------------------------------------------- side tasks

@@ -68,6 +68,9 @@ class MissionResult:
     #: Whether the vehicle was ever armed and more than LEFT_GROUND_M above home this flight: a flight
     #: that never left the ground has no flight time, path, speed or clearance to report.
     left_ground: bool = False
+    #: Horizontal distance (m) of the landed vehicle's measured position from where it was told to
+    #: land (the last goal, or home after ``then="rtl"``); None when it did not land.
+    touchdown_offset_m: float | None = None
 
     @property
     def verdict(self) -> str:
@@ -101,6 +104,7 @@ class MissionResult:
             **({"flight_time_vehicle_s": round(self.flight_time_s * self.time_scale, 1)} if self.time_scale != 1.0 else {}),
             "takeoff_to_arrival_s": round(self.takeoff_to_arrival_s, 1), "mean_speed_mps": round(self.mean_speed_mps, 2),
             "min_clearance_m": round(self.min_clearance_m, 2),
+            **({"touchdown_offset_m": round(self.touchdown_offset_m, 2)} if self.touchdown_offset_m is not None else {}),
         }
 
     def _summary_head(self) -> dict:

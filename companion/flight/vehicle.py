@@ -32,7 +32,9 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import math
 import time
+from dataclasses import dataclass
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mav2
@@ -71,6 +73,16 @@ TAKEOFF_ATTEMPTS = 5
 def _arming_refused(exc: Exception) -> bool:
     """The vehicle answered our arm command with a refusal (it never armed)."""
     return isinstance(exc, CommandRejected) and exc.command == "MAV_CMD_COMPONENT_ARM_DISARM"
+
+
+@dataclass(frozen=True, slots=True)
+class SettleRule:
+    """When a vehicle has stopped over its landing point: within ``radius_m`` (m) and slower than
+    ``speed_mps`` (m/s, measured), waited for at most ``timeout_s`` (vehicle s)."""
+
+    radius_m: float = 0.5
+    speed_mps: float = 0.3
+    timeout_s: float = 20.0
 
 class Vehicle(SetpointStreamer):
     """The autopilot on the other end of ``link``. Call :meth:`wait_ready` first.
@@ -253,8 +265,31 @@ class Vehicle(SetpointStreamer):
             self.control.release(f"to {mode}")
 
     async def land(self, timeout_s: float = 120.0) -> None:
+        """LAND where the vehicle is. Both autopilots' LAND descends from where the vehicle stops (PX4
+        SITL switched at 3–4.6 m/s touched down 2–6 m past the goal): :meth:`settle_at` the point first."""
         await self.leave_guided(self.dialect.land_mode)
         await self.wait_until(self.is_landed, timeout_s, "landing")
+
+    async def settle_at(self, ne: np.ndarray, rule: SettleRule) -> float:
+        """Stream ``ne`` at the current altitude until the vehicle is within ``rule.radius_m`` of it
+        and below ``rule.speed_mps`` (measured), at most ``rule.timeout_s`` vehicle seconds; returns
+        the distance then. Only while the companion commands (a point already flown to: the goal or
+        home). A vehicle that does not settle in time is landed where it is, with a warning."""
+        if self.commanding:
+            self.set_setpoint(ne, self.altitude_m())
+
+        def settled() -> bool:
+            vn, ve, _ = self.state.velocity_ned
+            return (float(np.hypot(*(self.position_ne() - ne))) <= rule.radius_m
+                    and math.hypot(vn, ve) < rule.speed_mps)
+
+        try:
+            await self.wait_until(settled, rule.timeout_s / self.time_scale, "settled over the landing point")
+        except NotReady:
+            vn, ve, _ = self.state.velocity_ned
+            log.warning("not settled over the landing point within %.0f s (%.1f m off, %.2f m/s): landing here",
+                        rule.timeout_s, float(np.hypot(*(self.position_ne() - ne))), math.hypot(vn, ve))
+        return float(np.hypot(*(self.position_ne() - ne)))
 
     async def rtl(self) -> None:
         """The autopilot's own RTL (a straight line home): only for when the companion cannot fly the

@@ -91,6 +91,20 @@ async def test_fly_map1_to_the_goal_and_land(map1, dialect, tmp_path):
     assert sm["min_clearance_m"] == pytest.approx(raw_distance_m(res.flight.track_ne, map1, res.home), abs=0.01)
     assert sm["takeoff_to_arrival_s"] > 0
     assert 0 < sm["mean_speed_mps"] <= 1.05 * 5.0  # the mock's default WPNAV_SPEED / MPC_XY_CRUISE
+    # it lands where told: held over the goal until stopped, then LAND (the vehicle's truth)
+    assert touchdown_from(res, map1) <= 1.0
+    assert sm["touchdown_offset_m"] <= 1.0
+
+
+def touchdown_from(res, scenario_path) -> float:
+    """Horizontal distance (m) of the vehicle's true final position from the scenario's goal."""
+    from companion.flight.demo import place_map
+    from companion.geo.frames import LocalFrame
+
+    _fs, anchor, _start, goal, _sc = place_map(scenario_path)
+    glat, glon = anchor.to_geodetic(goal[None])
+    g = LocalFrame(*res.home).to_local(glat, glon)[0]
+    return float(np.hypot(*(res.track_ne[-1] - g)))
 
 
 async def test_fences_from_vehicle_equal_the_file(map1):

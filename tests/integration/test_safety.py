@@ -126,7 +126,9 @@ async def test_then_rtl_flies_home_around_the_zones(map1, dialect, map_name):
     assert res.exit_code == EXIT_OK, (res.flight.reason, names(res))
     assert res.flight.returned_home and "home_reached" in names(res)
     assert res.breaches == 0
-    assert float(np.hypot(*res.track_ne[-1])) < 2.0  # landed at home (the vehicle's frame is its home)
+    # held over home until stopped, then LAND: it touches down there (the vehicle's frame is its home)
+    assert float(np.hypot(*res.track_ne[-1])) <= 1.0
+    assert res.flight.summary()["touchdown_offset_m"] <= 1.0
     # the truth track keeps out of the margin but for the tracking budget
     assert min_clearance_m(res.track_ne, raw_zones(path, res.home)) >= 2.0 - FLIGHT_TRACKING_BUDGET_M
 
