@@ -198,7 +198,11 @@ def build_parser(prog: str = "python -m sim") -> argparse.ArgumentParser:
     p.add_argument("--ideal", action="store_true",
                    help="track position targets exactly and report the true position (no tracking error, no EKF noise)")
     p.add_argument("--fence-capacity", type=_seed, default=None, metavar="N",
-                   help="fence items an upload may hold (default: 70 ardupilot, 64 px4); more -> MISSION_ACK NO_SPACE")
+                   help="fence items an upload may hold (default: ardupilot its storage / 8 = 70, px4 64); "
+                        "more -> MISSION_ACK NO_SPACE")
+    p.add_argument("--fence-storage", type=_int_in(5), default=560, metavar="BYTES",
+                   help="ardupilot's fence storage (default 560, SITL copter): an upload needing more (4 + 2 + 8 per "
+                        "polygon vertex + 13 per circle) -> \"Fence exceeds storage size\", MISSION_ACK ERROR")
     add_sensor_options(p)  # --obstacles, --sensor-*, --no-sensors (sim/cli_sensors.py)
     fleet_cli.add_fleet_options(p)  # --vehicles, --fleet-spacing, --separation, --traffic (sim/fleet_cli.py)
     p.add_argument("-v", "--verbose", action="count", default=0, help="log more (-v info, -vv debug) to stderr")
@@ -225,7 +229,7 @@ def config_from_args(ns: argparse.Namespace) -> VehicleConfig:
         loss=ns.loss, latency_ms=ns.latency, outage=ns.outage, reject_arm=ns.reject_arm,
         gps_glitch_at_s=ns.gps_glitch, signing_key=ns.signing_key, require_signing=ns.require_signing,
         seed=ns.seed, params=dict(ns.param), signing_state_path=ns.signing_state, ideal=ns.ideal,
-        fence_capacity=ns.fence_capacity, strict=os.environ.get(STRICT_ENV) == "1", **sensor_kwargs(ns))
+        fence_capacity=ns.fence_capacity, fence_storage_b=ns.fence_storage, strict=os.environ.get(STRICT_ENV) == "1", **sensor_kwargs(ns))
 
 
 def _value_options(parser: argparse.ArgumentParser) -> set[str]:

@@ -93,7 +93,8 @@ class VehicleConfig:
     require_signing: bool = False
     seed: int = 0
     ideal: bool = False                 # exact tracking, no EKF noise (sim/tracking.py)
-    fence_capacity: int | None = None   # fence items accepted; None = the dialect's (70 / 64)
+    fence_capacity: int | None = None   # fence items accepted; None = the dialect's (ArduPilot storage // 8, PX4 64)
+    fence_storage_b: int = 560          # ArduPilot's fence storage, bytes (SITL copter); PX4 ignores it
     params: dict[str, float] = field(default_factory=dict, hash=False)
     signing_state_path: str | None = None   # per-key signing timestamps survive a restart (sim/signing.py)
     max_peers: int = MAX_PEERS              # answered non---out addresses at most (sim/peers.py)
@@ -118,6 +119,9 @@ class VehicleConfig:
         fc = self.fence_capacity
         if fc is not None and (isinstance(fc, bool) or not isinstance(fc, int) or fc < 0):
             raise ValueError(f"fence_capacity must be an int >= 0 or None, got {fc!r}")
+        fs = self.fence_storage_b
+        if isinstance(fs, bool) or not isinstance(fs, int) or fs < 5:
+            raise ValueError(f"fence_storage_b must be an int >= 5 (bytes), got {fs!r}")
         for name in ("sysid", "compid"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or not (1 <= v <= 255):

@@ -75,6 +75,7 @@ class Dialect:
     params_bytewise: bool = False  # PX4 puts ints bytewise in PARAM_VALUE.param_value
     armable: frozenset[str] = field(default_factory=frozenset)
     fence_capacity: int = 70       # fence items accepted (ArduCopter 70, PX4 64: dataman's fence point limit)
+    fence_storage: bool = True     # bytes of fence storage are checked at commit too (ArduPilot; PX4 counts items)
     streams_fence_status: bool = True   # PX4 does not send FENCE_STATUS at all
     invalid_mode_result: int = MAV_RESULT_FAILED  # answer to an unknown mode number
 
@@ -138,7 +139,7 @@ ARDUPILOT = Dialect(
 PX4 = Dialect(
     name="px4", autopilot=MAV_AUTOPILOT_PX4, boot_mode="AUTO.LOITER", hold_mode="AUTO.LOITER",
     guided_mode="OFFBOARD", land_mode="AUTO.LAND", rtl_mode="AUTO.RTL", mission_mode="AUTO.MISSION",
-    default_out_port=14540, params_bytewise=True, armable=PX4_ARMABLE, fence_capacity=64,
+    default_out_port=14540, params_bytewise=True, armable=PX4_ARMABLE, fence_capacity=64, fence_storage=False,
     streams_fence_status=False, invalid_mode_result=MAV_RESULT_DENIED,
 )
 

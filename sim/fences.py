@@ -250,6 +250,16 @@ def zones_from_rows(rows: Iterable[tuple[int, float, float, float]],
     return zones
 
 
+def storage_bytes(zones: Iterable[Zone], return_points: int = 0) -> int:
+    """Bytes ArduPilot's fence store needs for ``zones`` (AC_PolyFence_loader::
+    fence_storage_space_required): a 4 B header, per polygon 1 type + 1 count + 8 per vertex,
+    per circle 1 + 12, per return point 1 + 8. The 1 B end marker written after them is not counted."""
+    total = 4 + 9 * return_points
+    for z in zones:
+        total += 2 + 8 * len(z.polygon_ne) if z.polygon_ne is not None else 13
+    return total
+
+
 def rows_from_zones(zones: Iterable[Zone], origin: Origin) -> list[tuple[int, float, float, float]]:
     """Fence mission rows (command, param1, lat_deg, lon_deg) describing `zones` (for download)."""
     rows: list[tuple[int, float, float, float]] = []

@@ -42,12 +42,12 @@ from .config import DEFAULT_HOME, TRACK_MAX_SAMPLES, Address, VehicleConfig
 from .dialects import Dialect, get_dialect
 from .events import Px4Extras
 from .faults import Faults
-from .fences import (FENCE_COMMANDS, FenceError, FenceMonitor, Origin, Zone, load_fence_file, rows_from_zones,
-                     zones_from_rows)
+from .fences import (CMD_RETURN_POINT, FENCE_COMMANDS, FenceError, FenceMonitor, Origin, Zone, load_fence_file,
+                     rows_from_zones, storage_bytes, zones_from_rows)
 from .flight_profiles import Shaper, extra_defaults
 from .link import Link
 from .log import TruthLog
-from .missions import (MAV_MISSION_ACCEPTED, MAV_MISSION_INVALID, MAV_MISSION_TYPE_FENCE, MAV_MISSION_TYPE_MISSION,
+from .missions import (MAV_MISSION_ACCEPTED, MAV_MISSION_ERROR, MAV_MISSION_INVALID, MAV_MISSION_TYPE_FENCE, MAV_MISSION_TYPE_MISSION,
                        MissionItem, MissionServer)
 from .obstacles import field_for
 from .params import ARDUPILOT_DEFAULTS, PX4_DEFAULTS, ParamStore
@@ -279,9 +279,12 @@ class MockVehicle:
 
     @property
     def fence_capacity(self) -> int:
-        """Fence items an upload may hold (VehicleConfig.fence_capacity, else the dialect's 70 / 64)."""
+        """Fence items an upload may hold: VehicleConfig.fence_capacity, else ArduPilot's storage
+        bytes / 8 (``max_items``: 560 B -> 70) or PX4's 64."""
         cap = self.config.fence_capacity
-        return self.dialect.fence_capacity if cap is None else cap
+        if cap is not None:
+            return cap
+        return self.config.fence_storage_b // 8 if self.dialect.fence_storage else self.dialect.fence_capacity
 
     def set_faults(self, loss: float | None = None, latency_ms: float | None = None,
                    reject_arm: bool | None = None) -> None:
@@ -389,6 +392,15 @@ class MockVehicle:
             except FenceError as exc:
                 telemetry.statustext(self, f"Fence upload rejected: {exc}"[:50], M.MAV_SEVERITY_WARNING)
                 return MAV_MISSION_INVALID
+            need = storage_bytes(zones, sum(it.command == CMD_RETURN_POINT for it in items))
+            if self.dialect.fence_storage and need > self.config.fence_storage_b:
+                # AC_PolyFence_loader::write_fence, after validation; the stored fence stays as it was
+                log.info("fence upload refused: %d B over %d B of storage", need, self.config.fence_storage_b)
+                if self._log is not None:
+                    self._log.write({"event": "upload_over_storage", "t_s": self._sim_time_s, "bytes": need,
+                                     "storage_b": self.config.fence_storage_b})
+                telemetry.statustext(self, "Fence exceeds storage size", M.MAV_SEVERITY_WARNING)
+                return MAV_MISSION_ERROR
             self._install_fence(zones, update_list=False)
             log.info("fence uploaded: %d zones", len(zones))
             if self._log is not None:

@@ -136,3 +136,36 @@ def test_upload_fits_the_zones_to_a_small_vehicle(tmp_path):
         r = runner.invoke(app, ["fences", "upload", MAP2, "--connect", url, "--ready-timeout", "15"])
     assert r.exit_code == 0, r.output
     assert "of 13 zones uploaded" in r.stdout and "of 30 items" in r.stdout
+
+
+def test_upload_to_a_vehicle_with_less_fence_storage_is_fitted_into_its_bytes(tmp_path):
+    """Map #2 is 52 items, 446 B. A 400 B store says "Only 50 items are supported" (its size / 8):
+    the fit takes 50 items, 400 B from that. A store that takes 70 items but only 400 B refuses
+    after the last item ("Fence exceeds storage size"): unfittable without its size, fitted
+    into it with --fence-storage 400."""
+    from sim import MockVehicle, VehicleConfig
+
+    fs = load_fences(MAP2)
+    lat, lon = fs.frame.to_geodetic(np.asarray(fs.start_ne, dtype=float)[None])
+    home = (float(np.ravel(lat)[0]), float(np.ravel(lon)[0]), fs.frame.alt_m, 0.0)
+    upload = ["fences", "upload", MAP2, "--ready-timeout", "15", "--connect"]
+    with MockVehicle(VehicleConfig(home=home, speedup=10.0, listen=("127.0.0.1", 0), fence_storage_b=400)).run_in_thread() as v:
+        r = runner.invoke(app, upload + [f"udpout:127.0.0.1:{v.listen_address[1]}"])
+    assert r.exit_code == 0, r.output
+    assert "of 50 items" in r.stdout and "B of ArduCopter's 400 B fence storage" in r.stdout
+    assert "(the vehicle refused 52 items, 446 B)" in r.stdout
+    with MockVehicle(VehicleConfig(home=home, speedup=10.0, listen=("127.0.0.1", 0), fence_storage_b=400,
+                                   fence_capacity=70)).run_in_thread() as v:
+        url = f"udpout:127.0.0.1:{v.listen_address[1]}"
+        r = runner.invoke(app, upload + [url])
+        assert r.exit_code == 10, r.output
+        assert "MAV_MISSION_ERROR" in r.stderr and "Fence exceeds storage size" in r.stderr and "446 B" in r.stderr
+        r = runner.invoke(app, upload + [url, "--fence-storage", "400"])
+    assert r.exit_code == 0, r.output
+    assert "B of ArduCopter's 400 B fence storage" in r.stdout
+
+
+def test_a_bad_fence_storage_is_one_line_exit_2():
+    r = runner.invoke(app, ["fences", "upload", MAP2, "--connect", "udpout:127.0.0.1:9", "--fence-storage", "3"])
+    assert r.exit_code == 2 and [ln for ln in r.stderr.splitlines() if ln.strip()] == [
+        "error: --fence-storage must be 5..65535 bytes, got 3"], r.stderr

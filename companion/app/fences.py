@@ -120,15 +120,17 @@ def _vehicle_error(exc: Exception) -> int:
 
 
 def upload(file: o.UploadFile, connect: o.Connect, ready_timeout: o.FencesReadyTimeout = defaults.READY_TIMEOUT_S,
-           signing_key: o.SigningKey = None) -> int:
+           signing_key: o.SigningKey = None, fence_storage: o.FenceStorage = None) -> int:
     """Upload a fence file as the vehicle's geofence (fitted to its capacity when it has less room)."""
     import asyncio
 
     from companion.errors import BeelineError
     from companion.flight.fence_cli import upload_fence_file
+    from companion.flight.fly_input import check_fence_storage
 
     try:
-        up = asyncio.run(upload_fence_file(shipped(file), connect, ready_timeout, signing_key))
+        check_fence_storage(fence_storage)
+        up = asyncio.run(upload_fence_file(shipped(file), connect, ready_timeout, signing_key, fence_storage))
     except BeelineError as exc:
         return _vehicle_error(exc)
     print(f"uploaded {len(up.fences.zones)} zone(s) to the vehicle: {up.summary}")

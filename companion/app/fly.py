@@ -76,6 +76,7 @@ def fly(
     setpoint_frame: o.SetpointFrame = defaults.SETPOINT_FRAME,
     sysid: o.Sysid = None,
     upload_fences: o.UploadFences = False,
+    fence_storage: o.FenceStorage = None,
     stuck_retries: o.StuckRetries = defaults.STUCK_RETRIES,
     ready_timeout: o.FlyReadyTimeout = defaults.READY_TIMEOUT_S,
     time_scale: o.TimeScale = defaults.TIME_SCALE,
@@ -131,6 +132,7 @@ def fly(
                                 link_loss_timeout=link_loss_timeout, ready_timeout=ready_timeout,
                                 time_scale=time_scale, stuck_retries=stuck_retries, sysid=sysid, seed=seed)
         fly_input.check_speed(speed, sensing, step_by_step)
+        fly_input.check_fence_storage(fence_storage)
         goal_ll, goal_local = parse_pair(goal, "--goal"), parse_pair(goal_ne, "--goal-ne")
         fly_input.check_goal_latlon(goal_ll)
         fly_input.check_goal_ne(goal_local)
@@ -154,7 +156,8 @@ def fly(
                                        stuck_retries=stuck_retries, status=not quiet, time_scale=time_scale,
                                        speed_mps=speed, step_by_step=step_by_step, **sensing_fields),
             signing_key=None if signing_key is None else signing_key_from_text(signing_key),
-            setpoint_frame=setpoint_frame, sysid=sysid, upload_fences=upload_fences, ready_timeout_s=ready_timeout,
+            setpoint_frame=setpoint_frame, sysid=sysid, upload_fences=upload_fences, fence_storage_b=fence_storage,
+            ready_timeout_s=ready_timeout,
             allow_no_fences=allow_no_fences, target_system=target_system, target_component=target_component,
             signing_state=signing_state, tlog_path=tlog_file, show_route=show_route, dry_run=dry_run,
         )

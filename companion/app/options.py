@@ -120,6 +120,9 @@ LinkLossTimeout = Annotated[float, typer.Option(
 SetpointFrame = Annotated[str, typer.Option(help="auto, local (SET_POSITION_TARGET_LOCAL_NED) or global (_GLOBAL_INT).")]
 Sysid = Annotated[Optional[int], typer.Option(help="Our MAVLink system id (default: the vehicle's).")]
 UploadFences = Annotated[bool, typer.Option(help="Upload the --fences file to the vehicle before flying.")]
+FenceStorage = Annotated[Optional[int], typer.Option(
+    metavar="BYTES", help="ArduPilot's fence storage when not SITL copter's 560 B (it then holds BYTES / 8 items): "
+    "a refused fence is fitted into 4 B + 2 B per polygon + 8 B per vertex + 13 B per circle. PX4 counts items only.")]
 StuckRetries = Annotated[int, typer.Option(help="After a hold for no progress, try again this many times.")]
 FlyReadyTimeout = Annotated[float, typer.Option(
     help="Seconds to wait for the vehicle (heartbeat, position, home) before giving up.")]

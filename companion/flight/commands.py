@@ -62,6 +62,8 @@ class FlyOptions:
     sysid: int | None = None
     ready_timeout_s: float = defaults.READY_TIMEOUT_S
     upload_fences: bool = False
+    #: ArduPilot's fence storage (bytes) to fit a refused upload into; None = SITL copter's 560.
+    fence_storage_b: int | None = None
     #: Fly even when the fence source holds no zone at all (a vehicle with an empty fence).
     allow_no_fences: bool = False
     #: The autopilot to fly (sysid, compid); None = the first autopilot heard, then only that one.
@@ -152,7 +154,7 @@ async def _upload_fences(opts: FlyOptions, vehicle: Vehicle, fences: FenceSet, l
     route = np.vstack([vehicle.position_ne()[None], np.asarray(legs, dtype=float).reshape(-1, 2)])
     assert vehicle.target is not None  # set by wait_ready
     up = await transfer.upload_fences(vehicle.link, vehicle.target, fences, route, autopilot=vehicle.dialect.name,
-                                      statustext=vehicle.latest_statustext)
+                                      storage_b=opts.fence_storage_b, statustext=vehicle.latest_statustext)
     (log.warning if up.report is not None else log.info)("fences: %s", up.summary)
     flog.write("event", event="fences_uploaded", summary=up.summary, zones_on_vehicle=len(up.fences.zones),
                zones=len(fences.zones))

@@ -4,7 +4,7 @@ MAV_MISSION_TYPE_FENCE): what ``beeline fences upload`` / ``download`` (companio
 The vehicle's local origin (EKF origin, else home: :meth:`Vehicle.wait_ready`) anchors both
 ways: a local scenario without an ``origin`` is placed there on upload, and the downloaded
 zones are written in that frame. Upload fits the zones into the vehicle's capacity when it
-answers MAV_MISSION_NO_SPACE (:func:`companion.flight.transfer.upload_fences`). The file is read
+refuses them for size (:func:`companion.flight.transfer.upload_fences`). The file is read
 (upload) or the output path checked (download) before any connection is made: bad input raises
 a BeelineError (the command's exit 2, one line) with nothing sent or written.
 """
@@ -29,8 +29,9 @@ def _link_config(connect: str, signing_key: str | None) -> LinkConfig:
 
 
 async def upload_fence_file(path: str, connect: str, ready_timeout_s: float = defaults.READY_TIMEOUT_S,
-                            signing_key: str | None = None) -> transfer.FenceUpload:
-    """Upload the zones of ``path`` as the vehicle's fence; returns what the vehicle now holds."""
+                            signing_key: str | None = None, storage_b: int | None = None) -> transfer.FenceUpload:
+    """Upload the zones of ``path`` as the vehicle's fence; returns what the vehicle now holds.
+    ``storage_b``: ArduPilot's fence storage in bytes (None: SITL copter's 560)."""
     from companion.geo.formats import load_fences
 
     probe = load_fences(path)  # a bad file is reported before anything is sent
@@ -50,7 +51,7 @@ async def upload_fence_file(path: str, connect: str, ready_timeout_s: float = de
                                                    if p is not None]
             route = np.vstack(pts + [fs.waypoints_ne])
             up = await transfer.upload_fences(link, target, fs, route, autopilot=vehicle.dialect.name,
-                                              statustext=vehicle.latest_statustext)
+                                              storage_b=storage_b, statustext=vehicle.latest_statustext)
         except BeelineError as exc:  # raised here, it would leave the link's task group as an ExceptionGroup
             failed = exc
         finally:

@@ -42,6 +42,12 @@ def check_range(value: object, option: str, lo: float, hi: float, lo_inclusive: 
     return v
 
 
+def check_fence_storage(storage_b: int | None) -> None:
+    """``--fence-storage``: at least the 4 B header and the end marker, at most a 64 KiB store."""
+    if storage_b is not None and not 5 <= storage_b <= 65535:
+        raise BeelineError(f"--fence-storage must be 5..65535 bytes, got {storage_b}")
+
+
 def check_goal_latlon(goal: tuple[float, float] | None) -> None:
     if goal is not None and not (-90.0 <= goal[0] <= 90.0 and -180.0 <= goal[1] <= 180.0):
         raise BeelineError(f"--goal {goal[0]:g},{goal[1]:g}: not a valid LAT,LON (latitude -90..90, longitude -180..180)")

@@ -9,10 +9,13 @@ times, ``timeout_s`` apart (MAVSDK uses 0.5 s x 5; we default to 1 s x 5 for slo
 
 A refused upload (any MISSION_ACK other than ACCEPTED) raises :class:`FenceUploadRefused` (fences,
 exit 10) or :class:`MissionUploadRefused`, with the result name, the item count and the vehicle's
-STATUSTEXT. Fence storage is small (real ArduCopter: 70 items, "Only 70 items are supported";
-PX4: 64, no text to GCS-less peers) and no parameter tells it (ArduPilot's FENCE_TOTAL is the
-stored count), so :func:`upload_fences` tries the full set and, on MAV_MISSION_NO_SPACE, fits
-the zones into the capacity (companion.geo.fence_fit) and retries once.
+STATUSTEXT. Fence storage is small and no parameter tells its size (ArduPilot's FENCE_TOTAL is
+the stored count): ArduCopter SITL holds 560 B — a polygon 2 + 8·n B, a circle 13 B, plus a 4 B
+header (companion.geo.fence_storage) — and at most 560 / 8 = 70 items; PX4 holds 64 items. So
+:func:`upload_fences` tries the full set and, when the vehicle refuses it for size (ArduPilot:
+MAV_MISSION_NO_SPACE with "Only 70 items are supported" at MISSION_COUNT, or MAV_MISSION_ERROR
+with "Fence exceeds storage size" after the last item; PX4: NO_SPACE), fits the zones into the
+capacity (companion.geo.fence_fit) and retries once.
 """
 
 from __future__ import annotations
@@ -37,6 +40,7 @@ if TYPE_CHECKING:
     import numpy as np
 
     from companion.geo.fence_fit import FitConfig, FitReport
+    from companion.geo.fence_storage import FenceCapacity
     from companion.geo.fences import FenceSet
     from companion.geo.formats import FenceItem
 
@@ -45,10 +49,9 @@ FENCE = mav2.MAV_MISSION_TYPE_FENCE
 RALLY = mav2.MAV_MISSION_TYPE_RALLY
 _TYPE_NAMES = {MISSION: "mission", FENCE: "fence", RALLY: "rally"}
 
-#: Fence items each autopilot was seen to hold when its refusal gives no number (ArduCopter
-#: 4.7 SITL: 70; PX4: 64, dataman's fence point limit). Keyed by ``Dialect.name``.
-DEFAULT_FENCE_CAPACITY: dict[str, int] = {"ardupilot": 70, "px4": 64}
 _CAPACITY_RE = re.compile(r"only\s+(\d+)\s+(?:fence\s+)?(?:items|points)\s+(?:are\s+)?supported", re.IGNORECASE)
+#: ArduPilot's refusal of a fence over its storage bytes (AC_PolyFence_loader::write_fence).
+_STORAGE_RE = re.compile(r"fence exceeds storage size", re.IGNORECASE)
 #: How long a refusal waits for the STATUSTEXT that often follows the MISSION_ACK.
 STATUSTEXT_WAIT_S = 0.3
 
@@ -59,17 +62,23 @@ def capacity_from_text(text: str) -> int | None:
     return int(m.group(1)) if m else None
 
 
-def default_fence_capacity(autopilot: str) -> int | None:
-    """The fence capacity to assume for ``autopilot`` (a ``Dialect.name``) when it does not say;
-    None for an unknown autopilot. No autopilot reports it up front: ArduPilot's FENCE_TOTAL is
-    the number of items stored, not the room, and PX4 has no parameter for it."""
-    return DEFAULT_FENCE_CAPACITY.get(autopilot)
+def default_fence_capacity(autopilot: str, storage_b: int | None = None) -> "FenceCapacity | None":
+    """The fence capacity to assume for ``autopilot`` (a ``Dialect.name``) when it does not say:
+    ArduCopter SITL's 560 B / 70 items (``storage_b`` bytes and storage_b // 8 items when given),
+    PX4's 64 items; None for an unknown autopilot. No autopilot reports it up front: ArduPilot's
+    FENCE_TOTAL is the number of items stored, not the room, and PX4 has no parameter for it."""
+    from companion.geo.fence_storage import ARDUCOPTER_SITL, PX4_FENCE, FenceCapacity
+
+    if autopilot == "ardupilot":
+        return ARDUCOPTER_SITL if storage_b is None else FenceCapacity.of_storage(storage_b)
+    return PX4_FENCE if autopilot == "px4" else None
 
 
 class _Refusal:
     """What a refused upload carries: ``result`` (MAV_MISSION_RESULT), ``result_name``, ``count``
-    (items we tried), ``capacity`` (items the vehicle said it holds, None if it did not say) and
-    ``statustext`` (the vehicle's text, "" if none)."""
+    (items we tried), ``capacity`` (items the vehicle said it holds, None if it did not say),
+    ``over_storage`` (ArduPilot said the fence exceeds its storage bytes) and ``statustext``
+    (the vehicle's text, "" if none)."""
 
     def _init(self, what: str, result: int, count: int, statustext: str, detail: str = "") -> str:
         self.result = result
@@ -77,6 +86,7 @@ class _Refusal:
         self.count = count
         self.statustext = statustext
         self.capacity = capacity_from_text(statustext)
+        self.over_storage = bool(_STORAGE_RE.search(statustext or ""))
         msg = f"{what} upload refused by the vehicle: {self.result_name} ({count} items"
         msg += f"; it holds {self.capacity})" if self.capacity is not None else ")"
         if statustext:
@@ -233,7 +243,7 @@ def _statustexts(link: Link, target: tuple[int, int]):
 
 async def _reason(got: list[tuple[float, str]], statustext: Callable[[], str] | None) -> str:
     """The vehicle's explanation of a refusal: a STATUSTEXT seen during the upload (waiting
-    ``STATUSTEXT_WAIT_S`` for one that follows the ACK), preferring one that states a capacity;
+    ``STATUSTEXT_WAIT_S`` for one that follows the ACK), preferring one that names a size limit;
     else what the caller's ``statustext()`` returns."""
     if not got:
         with contextlib.suppress(TimeoutError):
@@ -242,7 +252,7 @@ async def _reason(got: list[tuple[float, str]], statustext: Callable[[], str] | 
                     await asyncio.sleep(0.02)
     texts = [t for _, t in got]
     for t in reversed(texts):
-        if capacity_from_text(t) is not None:
+        if capacity_from_text(t) is not None or _STORAGE_RE.search(t):
             return t
     if texts:
         return texts[-1]
@@ -315,22 +325,49 @@ class FenceUpload:
         """One line for the log and the flight summary."""
         if self.report is None:
             return f"all {len(self.fences.zones)} zones uploaded"
-        return f"{self.report.summary()} (the vehicle refused {self.refusal.count} items)" if self.refusal else self.report.summary()
+        if self.refusal is None:
+            return self.report.summary()
+        return (f"{self.report.summary()} (the vehicle refused {self.refusal.count} items, "
+                f"{self.report.bytes_before} B)")
+
+
+def _refused_for_size(e: FenceUploadRefused) -> bool:
+    """NO_SPACE (over the item count), or ArduPilot's MAV_MISSION_ERROR with "Fence exceeds storage size"."""
+    return e.result == mav2.MAV_MISSION_NO_SPACE or (e.result == mav2.MAV_MISSION_ERROR and e.over_storage)
+
+
+def fence_capacity(refusal: FenceUploadRefused, autopilot: str, storage_b: int | None = None) -> "FenceCapacity | None":
+    """The room to fit into after ``refusal``: :func:`default_fence_capacity` of ``autopilot``
+    (``storage_b`` bytes of ArduPilot fence storage when given), with the item count the vehicle
+    stated ("Only 84 items are supported"); on ArduPilot a stated N items also means a store of
+    at least 8·N bytes (its item limit is the store's size / 8), taken when ``storage_b`` is not."""
+    from dataclasses import replace
+
+    cap = default_fence_capacity(autopilot, storage_b)
+    if cap is None or refusal.capacity is None:
+        return cap
+    if cap.storage_b is not None and storage_b is None:
+        from companion.geo.fence_storage import ITEM_B
+
+        return replace(cap, items=refusal.capacity, storage_b=refusal.capacity * ITEM_B)
+    return replace(cap, items=refusal.capacity)
 
 
 async def upload_fences(
     link: Link, target: tuple[int, int], fences: "FenceSet", route_ne: "np.ndarray", autopilot: str = "ardupilot",
-    fit: "FitConfig | None" = None, capacity: int | None = None, statustext: Callable[[], str] | None = None,
+    fit: "FitConfig | None" = None, storage_b: int | None = None, statustext: Callable[[], str] | None = None,
     timeout_s: float = 1.0, retries: int = 5,
 ) -> FenceUpload:
-    """Upload ``fences`` (in the vehicle's frame) as fence items; if the vehicle answers
-    MAV_MISSION_NO_SPACE, fit them into its capacity around ``route_ne`` (K, 2, local metres)
-    and upload once more. The capacity is the one the vehicle states in its STATUSTEXT, else
-    ``capacity``, else :func:`default_fence_capacity` of ``autopilot`` (a ``Dialect.name``).
+    """Upload ``fences`` (in the vehicle's frame) as fence items; if the vehicle refuses them for
+    size (:func:`_refused_for_size`), fit them into :func:`fence_capacity` around ``route_ne``
+    (K, 2, local metres) and upload once more. ``storage_b``: ArduPilot's fence storage in bytes
+    when it is not SITL copter's 560 (ignored for PX4, which counts items only).
 
     Raises :class:`FenceUploadRefused` (exit 10) for any other refusal, when no capacity can be
-    known, or when the fitted set is refused too; ``FenceError`` when nothing can fit."""
+    known or the full set already fits it, or when the fitted set is refused too; ``FenceError``
+    when nothing can fit."""
     from companion.geo.fence_fit import FenceFitError, fit_fences
+    from companion.geo.fence_storage import item_count, storage_bytes
     from companion.geo.formats import fence_items
 
     def as_items(fs: "FenceSet") -> list[MissionItem]:
@@ -340,22 +377,25 @@ async def upload_fences(
         await upload(link, target, as_items(fences), FENCE, timeout_s, retries, statustext)
         return FenceUpload(fences, fences)
     except FenceUploadRefused as e:
-        if e.result != mav2.MAV_MISSION_NO_SPACE:
+        if not _refused_for_size(e):
             raise
         first = e
-    cap = first.capacity or capacity or default_fence_capacity(autopilot)
-    if cap is None or cap >= first.count:
-        raise first
+    cap = fence_capacity(first, autopilot, storage_b)
+    need = (item_count(fences.zones), storage_bytes(fences.zones))
+    if cap is None or cap.fits(*need):
+        detail = "no fence size is known for this autopilot" if cap is None else (
+            f"the full set fits {cap.describe(*need)}: the vehicle holds less than assumed")
+        raise FenceUploadRefused(first.result, first.count, first.statustext, detail) from first
     try:
         fitted = fit_fences(fences, cap, route_ne, fit)
     except FenceFitError as e:
         raise FenceError(f"{first}; {e}") from first
-    log.warning("the vehicle holds %d fence items, not %d: %s", cap, first.count, fitted.report.summary())
+    log.warning("the vehicle refused %s: %s", cap.describe(*need), fitted.report.summary())
     try:
         await upload(link, target, as_items(fitted.fences), FENCE, timeout_s, retries, statustext)
     except FenceUploadRefused as e:
         raise FenceUploadRefused(e.result, e.count, e.statustext,
-                                 f"after fitting {first.count} items into {cap}: {fitted.report.summary()}") from first
+                                 f"after fitting {cap.describe(*need)}: {fitted.report.summary()}") from first
     return FenceUpload(fitted.fences, fitted.planner_fences, fitted.report, first)
 
 

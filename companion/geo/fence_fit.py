@@ -1,14 +1,16 @@
-"""Fit a fence set into an autopilot's fence storage (70 items on ArduCopter, 64 on PX4)
-without ever shrinking a zone, and say exactly what the vehicle then holds.
+"""Fit a fence set into an autopilot's fence storage (ArduCopter: 560 B and 70 items on SITL;
+PX4: 64 items) without ever shrinking a zone, and say exactly what the vehicle then holds.
 
-A polygon costs one fence item per vertex, a circle one item. Steps, each only while the set is
-still over ``capacity``'s budget (step 1 always runs, it never loses anything):
+A polygon costs one fence item per vertex, a circle one item; on ArduPilot a polygon also costs
+2 + 8·n bytes, a circle 13 B, plus a 4 B header (:mod:`companion.geo.fence_storage`). Steps, each
+only while the set is over either budget of ``capacity`` (step 1 always runs, it never loses
+anything):
 
 1. **Exact merge**: polygons that touch or overlap (rectangles sharing an edge) become the outer
    outline of their union, collinear vertices dropped — when that needs no more items.
 2. **Outward merge**: a polygon group, or two groups at most ``max_gap_m`` apart, is replaced
    by its convex hull, minimum rotated rectangle or bounding box — whichever costs the least new
-   area per item saved. Every candidate must contain the groups (checked with shapely), be a
+   area per unit saved (bytes when the vehicle counts bytes, else items). Every candidate must contain the groups (checked with shapely), be a
    simple polygon with >= 3 vertices, and the area it adds (filled holes included) must stay at
    least ``clearance_m`` from the planned route; otherwise the exact outlines are kept.
 3. **Leave out**: the groups farthest from the route are dropped until the rest fits.
@@ -29,7 +31,11 @@ import shapely
 from shapely.geometry.base import BaseGeometry
 
 from companion.errors import BeelineError, ConfigError
+from companion.geo.fence_storage import FenceCapacity, item_count, storage_bytes, zone_items, zone_storage_b
 from companion.geo.fences import FenceSet, Zone
+
+__all__ = ["CONTAIN_TOL_M", "FenceCapacity", "FenceFitError", "FitConfig", "FitReport", "FitResult", "fit_fences",
+           "item_count", "storage_bytes", "zone_items"]
 
 #: Containment slack (metres) for float round-off in shapely's hull/union arithmetic; far
 #: below the ~1 cm of the lat/lon degE7 rounding every fence item gets on the wire anyway.
@@ -57,11 +63,14 @@ class FitConfig:
 
 @dataclass(frozen=True)
 class FitReport:
-    """What was uploaded out of what was asked. Zone names are the original zones' names."""
+    """What was uploaded out of what was asked. Zone names are the original zones' names;
+    ``bytes_*`` are ArduPilot's fence storage cost (:func:`storage_bytes`), counted always."""
 
-    capacity: int
+    capacity: FenceCapacity
     items_before: int
     items_after: int
+    bytes_before: int
+    bytes_after: int
     total_zones: int                      # M: original zones, exclusion + inclusion
     merged: tuple[str, ...] = ()          # originals uploaded inside a zone shared with others
     simplified: tuple[str, ...] = ()      # originals uploaded alone but as an outward outline
@@ -78,9 +87,10 @@ class FitReport:
         return not self.left_out
 
     def summary(self) -> str:
-        """One line: "N of M zones uploaded (I of C items), merged K, left out L: a (d m from the route), …"."""
-        s = (f"{self.uploaded_zones} of {self.total_zones} zones uploaded ({self.items_after} of {self.capacity} items), "
-             f"merged {len(self.merged)}")
+        """One line: "N of M zones uploaded (I of C items[, B B of X's S B fence storage]), merged K,
+        left out L: a (d m from the route), …"."""
+        s = (f"{self.uploaded_zones} of {self.total_zones} zones uploaded "
+             f"({self.capacity.describe(self.items_after, self.bytes_after)}), merged {len(self.merged)}")
         if self.simplified:
             s += f", simplified {len(self.simplified)}"
         s += f", left out {len(self.left_out)}"
@@ -91,23 +101,13 @@ class FitReport:
 
 @dataclass(frozen=True)
 class FitResult:
-    """``fences``: what to upload (at most ``capacity`` items). ``planner_fences``: the uploaded
+    """``fences``: what to upload (within ``capacity``). ``planner_fences``: the uploaded
     zones plus the left-out originals — plan around these to stay out of every zone and out of
     the vehicle's (larger) fence alike."""
 
     fences: FenceSet
     planner_fences: FenceSet
     report: FitReport
-
-
-def zone_items(z: Zone) -> int:
-    """Fence items one zone takes: 1 for a circle, one per vertex for a polygon."""
-    return 1 if z.kind == "circle" else len(z.vertices_ne)
-
-
-def item_count(zones) -> int:
-    """Fence items the zones take on the vehicle."""
-    return sum(zone_items(z) for z in zones)
 
 
 @dataclass
@@ -162,7 +162,7 @@ def _covers(outer: BaseGeometry, inner: BaseGeometry) -> bool:
 
 
 class _Fitter:
-    def __init__(self, fences: FenceSet, capacity: int, route_ne: np.ndarray, cfg: FitConfig) -> None:
+    def __init__(self, fences: FenceSet, capacity: FenceCapacity, route_ne: np.ndarray, cfg: FitConfig) -> None:
         self.fences = fences
         self.capacity = capacity
         self.cfg = cfg
@@ -195,8 +195,14 @@ class _Fitter:
         g.dist_m = float(shape.distance(self.route))
         self.groups.append(g)
 
-    def total(self) -> int:
-        return item_count(z for z in self.originals if z.role == "inclusion") + sum(g.items for g in self.groups)
+    def fits(self) -> bool:
+        """The inclusion zones and the groups fit both budgets of the capacity."""
+        zones = [z for z in self.originals if z.role == "inclusion"] + [g.zone for g in self.groups]
+        return self.capacity.fits_zones(zones)
+
+    def cost(self, z: Zone) -> int:
+        """What merging saves is counted in: bytes on a vehicle that counts bytes, else items."""
+        return zone_items(z) if self.capacity.storage_b is None else zone_storage_b(z)
 
     def _name(self, members: list[int]) -> str:
         return " + ".join(self.names[i] for i in sorted(members))
@@ -254,7 +260,7 @@ class _Fitter:
         """The best outward outline of ``gs``: (new area per item saved, group, absorbed gids)."""
         union = shapely.unary_union([g.shape for g in gs])
         members = sorted(m for g in gs for m in g.members)
-        own_items = sum(g.items for g in gs)
+        own_cost = sum(self.cost(g.zone) for g in gs)
         ids = {g.gid for g in gs}
         best = None
         for cand in (union.convex_hull, shapely.oriented_envelope(union), union.envelope):
@@ -266,7 +272,7 @@ class _Fitter:
             shape = zone.to_shapely()
             absorbed = [g for g in self.groups if g.gid not in ids and g.shape is not None and _inside(g.shape.bounds, shape.bounds)
                         and _covers(shape, g.shape)]
-            saving = own_items + sum(g.items for g in absorbed) - zone_items(zone)
+            saving = own_cost + sum(self.cost(g.zone) for g in absorbed) - self.cost(zone)
             if saving <= 0:
                 continue
             full = shapely.unary_union([union] + [g.shape for g in absorbed]) if absorbed else union
@@ -280,7 +286,7 @@ class _Fitter:
         return best
 
     def merge_outward(self) -> None:
-        """Greedy: apply the cheapest outline (new area per item saved) until the set fits."""
+        """Greedy: apply the cheapest outline (new area per unit saved) until the set fits."""
         avail: dict[frozenset[int], tuple[tuple[float, _Group, list[int]], list[_Group]]] = {}
 
         def consider(gs: list[_Group]) -> None:
@@ -301,7 +307,7 @@ class _Fitter:
             consider([g])
             for h in polys[i + 1:]:
                 consider([g, h])
-        while self.total() > self.capacity and avail:
+        while not self.fits() and avail:
             key = min(avail, key=lambda k: avail[k][0][0])
             (_score, group, absorbed), gs = avail[key]
             live = {g.gid for g in self.groups}
@@ -331,17 +337,18 @@ class _Fitter:
         return other
 
 
-def fit_fences(fences: FenceSet, capacity: int, route_ne: np.ndarray, config: FitConfig | None = None) -> FitResult:
-    """Fit ``fences`` into ``capacity`` fence items around the planned route ``route_ne`` (K, 2),
-    local metres. Never shrinks a zone; see the module docstring for the steps. Raises
-    :class:`FenceFitError` when the inclusion zones alone need more than ``capacity`` items."""
+def fit_fences(fences: FenceSet, capacity: FenceCapacity, route_ne: np.ndarray,
+               config: FitConfig | None = None) -> FitResult:
+    """Fit ``fences`` into ``capacity`` (fence items, and bytes of fence storage when it counts
+    them) around the planned route ``route_ne`` (K, 2), local metres. Never shrinks a zone; see
+    the module docstring for the steps. Raises :class:`FenceFitError` when the inclusion zones
+    alone do not fit."""
     cfg = config or FitConfig()
-    if int(capacity) != capacity or capacity < 1:
-        raise ConfigError(f"fit_fences: capacity must be an integer >= 1 item, got {capacity!r}")
-    capacity = int(capacity)
+    if not isinstance(capacity, FenceCapacity):
+        raise ConfigError(f"fit_fences: capacity must be a FenceCapacity, got {capacity!r}")
     incl = [z for z in fences.zones if z.role == "inclusion"]
-    if item_count(incl) > capacity:
-        raise FenceFitError(f"the inclusion zones alone need {item_count(incl)} fence items; the vehicle holds {capacity}")
+    if not capacity.fits_zones(incl):
+        raise FenceFitError(f"the inclusion zones alone need {capacity.describe(item_count(incl), storage_bytes(incl))}")
     base = _Fitter(fences, capacity, route_ne, cfg)
     before = item_count(fences.zones)
     base.merge_touching()
@@ -351,14 +358,14 @@ def fit_fences(fences: FenceSet, capacity: int, route_ne: np.ndarray, config: Fi
 
     def attempt(k: int) -> _Fitter:
         f = base.without({g.gid for g in farthest_first[:k]})
-        if f.total() > capacity:
+        if not f.fits():
             f.merge_outward()
         return f
 
     # the fewest left out that fits (not bisection: leaving a zone out can leave its neighbours
     # without a merge partner, so fewer zones may need more items)
     lo = 0
-    while attempt(lo).total() > capacity:
+    while not attempt(lo).fits():
         lo += 1
     f = attempt(lo)
     dropped = farthest_first[:lo]
@@ -370,6 +377,7 @@ def fit_fences(fences: FenceSet, capacity: int, route_ne: np.ndarray, config: Fi
     for g in dropped:
         left.extend((f.names[m], float(f.originals[m].to_shapely().distance(f.route))) for m in sorted(g.members))
     report = FitReport(capacity=capacity, items_before=before, items_after=item_count(zones),
+                       bytes_before=storage_bytes(fences.zones), bytes_after=storage_bytes(zones),
                        total_zones=len(fences.zones), merged=merged, simplified=simplified,
                        left_out=tuple(n for n, _ in left), left_out_distance_m=tuple(d for _, d in left))
     left_zones = tuple(f.originals[m] for g in dropped for m in sorted(g.members))

@@ -1,5 +1,6 @@
 """Refused uploads (companion.flight.transfer): a typed error with the result, the count, the
-capacity and the vehicle's STATUSTEXT; and fences fitted into the capacity on the second try."""
+capacity and the vehicle's STATUSTEXT; and fences fitted into the capacity (items, and bytes on
+ArduCopter) on the second try."""
 
 from __future__ import annotations
 
@@ -14,6 +15,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mav2
 from companion.flight import transfer
 from companion.flight.errors import EXIT_FENCES, FenceError, MissionTransferError
 from companion.flight.transfer import FenceUploadRefused, MissionUploadRefused
+from companion.geo.fence_fit import fit_fences
+from companion.geo.fence_storage import ARDUCOPTER_SITL, PX4_FENCE, FenceCapacity, item_count, storage_bytes
 from companion.geo.formats import fence_items, fences_from_items, load_fences
 from companion.mavlink.link import LinkConfig, open_link
 
@@ -27,12 +30,16 @@ TARGET = (1, 1)
 class SmallStorageAutopilot(FakeAutopilot):
     """Refuses a MISSION_COUNT above ``capacity`` items with MAV_MISSION_NO_SPACE, as ArduCopter
     does ("Only 70 items are supported", before the ACK) or PX4 (no text; ``text=None``).
-    ``text_after_ack`` sends the text after the ACK instead."""
+    ``text_after_ack`` sends the text after the ACK instead. With ``storage_b``, an upload whose
+    items need more bytes (4 + 2 per polygon + 8 per vertex + 13 per circle) is refused after its
+    last item: "Fence exceeds storage size", then MAV_MISSION_ERROR, as ArduPilot's write_fence."""
 
     def __init__(self, capacity: int = 70, text: str | None = "Only {n} items are supported",
-                 text_after_ack: bool = False, refuse: int = mav2.MAV_MISSION_NO_SPACE) -> None:
+                 text_after_ack: bool = False, refuse: int = mav2.MAV_MISSION_NO_SPACE,
+                 storage_b: int | None = None) -> None:
         super().__init__()
         self.capacity = capacity
+        self.storage_b = storage_b
         self.text = text
         self.text_after_ack = text_after_ack
         self.refuse = refuse
@@ -49,7 +56,26 @@ class SmallStorageAutopilot(FakeAutopilot):
                     if msg is not None:
                         self.send(msg)
                 return
+        if m.get_type() == "MISSION_ITEM_INT" and self.storage_b is not None:
+            count, items = self._upload[m.mission_type]
+            if m.seq == count - 1 == len(items) and self._bytes(items + [m]) > self.storage_b:
+                self.send(mav2.MAVLink_statustext_message(mav2.MAV_SEVERITY_WARNING, b"Fence exceeds storage size"))
+                self.send(mav2.MAVLink_mission_ack_message(m.get_srcSystem(), m.get_srcComponent(),
+                                                           mav2.MAV_MISSION_ERROR, m.mission_type))
+                return
         super().handle(m)
+
+    @staticmethod
+    def _bytes(items) -> int:
+        total, left = 4, 0
+        for it in items:
+            if it.command in (5003, 5004):
+                total += 13
+                continue
+            if left == 0:
+                total, left = total + 2, int(it.param1)
+            total, left = total + 8, left - 1
+        return total
 
 
 @contextlib.asynccontextmanager
@@ -73,7 +99,9 @@ def test_capacity_is_read_from_the_refusal_text_or_the_autopilot_default():
     assert transfer.capacity_from_text("Only 70 items are supported") == 70
     assert transfer.capacity_from_text("only 64 fence points supported") == 64
     assert transfer.capacity_from_text("PreArm: Fence requires position") is None
-    assert transfer.default_fence_capacity("ardupilot") == 70 and transfer.default_fence_capacity("px4") == 64
+    assert transfer.default_fence_capacity("ardupilot") == ARDUCOPTER_SITL == FenceCapacity(70, 560, "ArduCopter")
+    assert transfer.default_fence_capacity("ardupilot", 672) == FenceCapacity(84, 672, "ArduCopter")
+    assert transfer.default_fence_capacity("px4") == PX4_FENCE == FenceCapacity(64, None, "PX4")
     assert transfer.default_fence_capacity("other") is None
 
 
@@ -122,16 +150,20 @@ def route_of(fences) -> np.ndarray:
     return GoalGraph.build(obs, fences.goal_ne, fences.bounds).path_to_goal(fences.start_ne)
 
 
-@pytest.mark.parametrize("autopilot, capacity, text", [("ardupilot", 70, "Only {n} items are supported"), ("px4", 64, None)])
-async def test_upload_fences_fits_and_retries_once(autopilot, capacity, text):
+@pytest.mark.parametrize("autopilot, capacity, storage_b, text",
+                         [("ardupilot", 70, 560, "Only {n} items are supported"), ("px4", 64, None, None)])
+async def test_upload_fences_fits_and_retries_once(autopilot, capacity, storage_b, text):
     fences = load_fences(MAPS / "map1.geojson")
-    fake = SmallStorageAutopilot(capacity, text=text)
+    fake = SmallStorageAutopilot(capacity, text=text, storage_b=storage_b)
     async with linked(fake) as link:
         up = await transfer.upload_fences(link, TARGET, fences, route_of(fences), autopilot=autopilot, timeout_s=0.5)
     assert fake.counts[0] == 84 and len(fake.counts) == 2 and fake.counts[1] <= capacity
     assert up.refusal is not None and up.refusal.count == 84
-    assert up.report is not None and up.report.complete and up.report.capacity == capacity
-    assert "21 of 21 zones uploaded" in up.summary
+    assert up.report is not None and up.report.complete and up.report.capacity.items == capacity
+    assert up.report.capacity.storage_b == storage_b
+    assert "21 of 21 zones uploaded" in up.summary and "(the vehicle refused 84 items, 718 B)" in up.summary
+    if storage_b is not None:
+        assert SmallStorageAutopilot._bytes(fake.uploaded[transfer.FENCE]) == up.report.bytes_after <= storage_b - 1
     # what the vehicle stored holds every original zone
     stored = fences_from_items([transfer.MissionItem.from_msg(m).to_fence_item() for m in fake.uploaded[transfer.FENCE]],
                                fences.frame)
@@ -155,4 +187,33 @@ async def test_a_second_refusal_is_reported_with_what_was_fitted():
     async with linked(fake) as link:
         with pytest.raises(FenceUploadRefused) as ei:
             await transfer.upload_fences(link, TARGET, fences, route_of(fences), timeout_s=0.5)
-    assert len(fake.counts) == 2 and "after fitting 84 items into 70" in str(ei.value)
+    assert len(fake.counts) == 2 and "after fitting 84 of 70 items, 718 B of ArduCopter's 560 B" in str(ei.value)
+
+
+async def test_an_upload_over_arducopters_storage_bytes_is_fitted_into_them():
+    """68 items pass ArduCopter's 70-item check at MISSION_COUNT; their 590 B are refused after
+    the last item (MAV_MISSION_ERROR, "Fence exceeds storage size"), then fitted into 560 B."""
+    full = load_fences(MAPS / "map1.geojson")
+    fences = fit_fences(full, FenceCapacity(70), route_of(full)).fences  # what the item-count fitter made
+    assert item_count(fences.zones) <= 70 and storage_bytes(fences.zones) > 560
+    fake = SmallStorageAutopilot(70, storage_b=560)
+    async with linked(fake) as link:
+        up = await transfer.upload_fences(link, TARGET, fences, route_of(full), timeout_s=0.5)
+    assert up.refusal is not None and up.refusal.result == mav2.MAV_MISSION_ERROR and up.refusal.over_storage
+    assert up.refusal.statustext == "Fence exceeds storage size"
+    assert len(fake.counts) == 2 and SmallStorageAutopilot._bytes(fake.uploaded[transfer.FENCE]) <= 559
+    assert up.report is not None and up.report.complete
+
+
+async def test_a_storage_refusal_of_a_set_that_fits_the_assumed_bytes_names_the_sizes():
+    fences = load_fences(MAPS / "map2.geojson")  # 56 items, 4 + 14 * 2 + 56 * 8 = 480 B
+    fake = SmallStorageAutopilot(70, storage_b=400)
+    async with linked(fake) as link:
+        with pytest.raises(FenceUploadRefused) as ei:
+            await transfer.upload_fences(link, TARGET, fences, route_of(fences), timeout_s=0.5)
+    assert ei.value.result == mav2.MAV_MISSION_ERROR and len(fake.counts) == 1
+    assert "the full set fits 56 of 70 items, 480 B of ArduCopter's 560 B fence storage" in str(ei.value)
+    # told the real size, the same upload is fitted into it
+    async with linked(SmallStorageAutopilot(70, storage_b=400)) as link:
+        up = await transfer.upload_fences(link, TARGET, fences, route_of(fences), storage_b=400, timeout_s=0.5)
+    assert up.report is not None and up.report.bytes_after <= 399 and up.report.capacity == FenceCapacity(50, 400, "ArduCopter")

@@ -134,15 +134,28 @@ async def test_fences_from_a_vehicle_with_no_zones_refuse_to_fly(map1, tmp_path)
 
 @pytest.mark.parametrize("dialect", ["ardupilot", "px4"])
 async def test_map1_fences_too_many_for_the_autopilot_are_fitted_and_flown(map1, dialect, tmp_path):
-    """Map #1 is 80 fence items (20 rectangles); ArduCopter takes 70, PX4 64: the refused upload is fitted and retried."""
+    """Map #1 is 80 fence items (20 rectangles, 684 B); ArduCopter takes 560 B (and 70 items),
+    PX4 64 items: the refused upload is fitted and retried. 70 items of rectangles are always
+    over 560 B on ArduCopter, so a fit by item count alone is refused a second time."""
+    from sim.fences import storage_bytes
+
     log = tmp_path / "f.jsonl"
+    held = []
+
+    async def keep(v):
+        held.append(v)
+
     res = await run_demo(map1, dialect, speedup(dialect), mission_cfg=cfg(dialect), log_path=log,
-                         fly_overrides={"upload_fences": True})
+                         fly_overrides={"upload_fences": True}, during=keep)
     recs = [json.loads(line) for line in log.read_text().splitlines()]
     up = [r for r in recs if r.get("event") == "fences_uploaded"]
-    assert up and "zones uploaded" in up[0]["summary"] and "the vehicle refused 80 items" in up[0]["summary"], up
+    assert up and "zones uploaded" in up[0]["summary"] and "the vehicle refused 80 items, 684 B" in up[0]["summary"], up
     assert res.exit_code == EXIT_OK, res.flight.reason
     assert res.breaches == 0
+    stored = held[0].fence.zones
+    assert sum(len(z.polygon_ne) if z.polygon_ne is not None else 1 for z in stored) <= (70 if dialect == "ardupilot" else 64)
+    if dialect == "ardupilot":
+        assert storage_bytes(stored) <= 559 and "B of ArduCopter's 560 B fence storage" in up[0]["summary"]
 
 
 async def test_readiness_over_a_slow_link_at_speedup(map1):

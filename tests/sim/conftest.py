@@ -67,16 +67,21 @@ class Client:
 
     # --- mission protocol (client side, with retries) ---------------------------------------
     def upload(self, items: list[dict[str, Any]], mission_type: int, timeout_s: float = 0.3,
-               max_tries: int = 60) -> int | None:
-        """Upload MISSION_ITEM_INT dicts; returns the MISSION_ACK type (None on give-up)."""
+               max_tries: int = 60, texts: list[str] | None = None) -> int | None:
+        """Upload MISSION_ITEM_INT dicts; returns the MISSION_ACK type (None on give-up).
+        ``texts`` collects the STATUSTEXTs that arrive before the ACK."""
         mav = self.m.mav
         send_count = lambda: mav.mission_count_send(1, 1, len(items), mission_type)  # noqa: E731
         last = send_count
         last()
         tries = 0
         while tries < max_tries:
-            msg = self.recv(["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], timeout_s,
-                            cond=lambda x: x.mission_type == mission_type)
+            msg = self.recv(["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"] + (["STATUSTEXT"] if texts is not None else []),
+                            timeout_s, cond=lambda x: x.get_type() == "STATUSTEXT" or x.mission_type == mission_type)
+            if msg is not None and msg.get_type() == "STATUSTEXT":
+                assert texts is not None
+                texts.append(msg.text)
+                continue
             if msg is None:
                 tries += 1
                 last()

@@ -204,6 +204,17 @@ def _circles(v, n: int) -> list[dict]:
     return items
 
 
+def _squares(v, n: int) -> list[dict]:
+    """``n`` 10 m exclusion squares (4 items, 2 + 8·4 = 34 B of ArduPilot fence storage each)."""
+    items = []
+    for i in range(n):
+        n0, e0 = 50.0 * (i // 10), 50.0 * (i % 10)
+        for dn, de in ((0, 0), (0, 10), (10, 10), (10, 0)):
+            lat, lon = v.origin.to_latlon(n0 + dn, e0 + de)
+            items.append(dict(command=5002, param1=4.0, x=int(round(lat * 1e7)), y=int(round(lon * 1e7))))
+    return items
+
+
 @pytest.mark.timeout(90)
 @pytest.mark.parametrize("dialect,cap", [("ardupilot", 70), ("px4", 64)])
 def test_fence_capacity_by_dialect(threaded_vehicle, client_factory, dialect, cap):
@@ -218,8 +229,31 @@ def test_fence_capacity_by_dialect(threaded_vehicle, client_factory, dialect, ca
     else:
         assert text is None  # PX4 answers NO_SPACE without a text
     assert v.fence.zones == []
-    assert c.upload(_circles(v, cap), MAV.MAV_MISSION_TYPE_FENCE) == 0
-    assert len(v.fence.zones) == cap
+    # PX4 takes as many as it counts; 70 circles pass ArduCopter's count but not its 560 B (914 B)
+    fits = cap if dialect == "px4" else 42  # 4 + 42 * 13 = 550 B
+    assert c.upload(_circles(v, fits), MAV.MAV_MISSION_TYPE_FENCE) == 0
+    assert len(v.fence.zones) == fits
+
+
+@pytest.mark.timeout(90)
+@pytest.mark.parametrize("dialect", ["ardupilot", "px4"])
+def test_arducopter_refuses_a_fence_over_its_storage_bytes_after_the_last_item(threaded_vehicle, client_factory,
+                                                                                dialect):
+    """17 squares are 68 items, 4 + 17 * 34 = 582 B. ArduCopter passes the count (<= 70),
+    requests every item, then answers MAV_MISSION_ERROR with "Fence exceeds storage size" and
+    keeps its fence; 16 squares (548 B) it takes. PX4 refuses 68 > 64 at MISSION_COUNT."""
+    v = threaded_vehicle(dialect=dialect, speedup=4.0)
+    c = client_factory(v.listen_address[1])
+    assert c.upload(_squares(v, 16), MAV.MAV_MISSION_TYPE_FENCE) == 0 and len(v.fence.zones) == 16
+    c.drain()
+    if dialect == "px4":  # PX4 counts items only: 68 > 64 is refused at MISSION_COUNT, 64 taken whatever their bytes
+        assert c.upload(_squares(v, 17), MAV.MAV_MISSION_TYPE_FENCE) == MAV.MAV_MISSION_NO_SPACE
+        assert c.upload(_circles(v, 64), MAV.MAV_MISSION_TYPE_FENCE) == 0 and len(v.fence.zones) == 64
+        return
+    texts: list[str] = []
+    assert c.upload(_squares(v, 17), MAV.MAV_MISSION_TYPE_FENCE, texts=texts) == MAV.MAV_MISSION_ERROR
+    assert "Fence exceeds storage size" in texts  # sent by write_fence, before the ACK
+    assert len(v.fence.zones) == 16  # the stored fence is unchanged
 
 
 @pytest.mark.timeout(60)
@@ -228,6 +262,12 @@ def test_fence_capacity_is_configurable(threaded_vehicle, client_factory):
     c = client_factory(v.listen_address[1])
     assert c.upload(_circles(v, 4), MAV.MAV_MISSION_TYPE_FENCE) == MAV.MAV_MISSION_NO_SPACE
     assert c.upload(_circles(v, 3), MAV.MAV_MISSION_TYPE_FENCE) == 0
+    # ArduPilot's item limit follows its storage: 672 B (a Pixhawk) hold 84 items, 51 circles (667 B)
+    v2 = threaded_vehicle(dialect="ardupilot", speedup=4.0, fence_storage_b=672)
+    c2 = client_factory(v2.listen_address[1])
+    assert v2.fence_capacity == 84
+    assert c2.upload(_circles(v2, 52), MAV.MAV_MISSION_TYPE_FENCE) == MAV.MAV_MISSION_ERROR
+    assert c2.upload(_circles(v2, 51), MAV.MAV_MISSION_TYPE_FENCE) == 0
 
 
 # --- 3. ArduCopter stick modes without RC, BRAKE ----------------------------------------------------
@@ -499,8 +539,10 @@ def test_cli_ideal_and_fence_capacity_options():
     cfg = config_from_args(build_parser().parse_args(["--ideal", "--fence-capacity", "5", "--out", "none"]))
     assert cfg.ideal and cfg.fence_capacity == 5
     cfg = config_from_args(build_parser().parse_args(["--out", "none"]))
-    assert not cfg.ideal and cfg.fence_capacity is None
+    assert not cfg.ideal and cfg.fence_capacity is None and cfg.fence_storage_b == 560
+    assert config_from_args(build_parser().parse_args(["--fence-storage", "672", "--out", "none"])).fence_storage_b == 672
     assert main(["--fence-capacity", "-1"]) == 2
+    assert main(["--fence-storage", "4"]) == 2
 
 
 def test_docs_event_table_matches_the_mock():
