@@ -2,10 +2,14 @@
 
 :class:`PositionTrust` is fed the autopilot's messages and the measured positions, and answers
 :meth:`~PositionTrust.reason` — ``None`` when the estimate is healthy, else why it is not. The
-signals are those real autopilots send when GPS or the EKF goes wrong:
+signals are those real autopilots send when GPS or the EKF goes wrong; each rule names the
+source it was checked against (ArduPilot 4.7.0-dev, PX4 main of March 2026) and what their SITLs
+were seen to send:
 
-- GPS_RAW_INT ``fix_type`` below a 3D fix;
-- SYS_STATUS: the GPS sensor present and enabled but not healthy;
+- GPS_RAW_INT ``fix_type`` below a 3D fix (both send the receiver's fix: ArduPilot GCS_Common
+  ``send_gps_raw``, PX4 mavlink/streams/GPS_RAW_INT.hpp; 3 or more in SITL once ready);
+- SYS_STATUS: the GPS sensor present and enabled but not healthy (ArduPilot GCS_Common's
+  health bits; PX4 SYS_STATUS.hpp fills the GPS bit from its health report);
 - EKF_STATUS_REPORT (ArduPilot): no absolute horizontal position, constant-position mode, or the
   GPS-glitching flag. ArduPilot's EKF3 sets ``const_pos_mode`` only while it has no position or
   velocity aiding at all (``PV_AidingMode == AID_NONE``, AP_NavEKF3_Outputs.cpp
@@ -16,7 +20,8 @@ signals are those real autopilots send when GPS or the EKF goes wrong:
   good GPS position (flags 0x3ff on PX4 SIH while it prints "Ready for takeoff!"; it clears ~0.3 s
   after arming). A fake position has no global position, so ``pos_horiz_abs`` is clear then and
   the missing POS_HORIZ_ABS already says it;
-- STATUSTEXT "GPS Glitch …" (ArduCopter; cleared by "Glitch cleared") — held for at most
+- STATUSTEXT "GPS Glitch or Compass error" (ArduCopter events.cpp ``gpsglitch_check``; cleared by
+  "Glitch cleared"; PX4 sends no such text, its glitch is the ESTIMATOR_STATUS flag) — held for at most
   ``text_hold_s`` since a lost "cleared" text must not ground the flight forever;
 - a jump: a new position farther from where the last one and its reported velocity predict
   than the vehicle's acceleration can explain (``jump_slack_m`` + ½·a·dt²). A jump keeps the
