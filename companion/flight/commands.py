@@ -23,6 +23,7 @@ from companion.errors import BeelineError
 from companion.flight import transfer
 from companion.flight.errors import FenceError, FlightError
 from companion.flight.flightlog import FlightLog
+from companion.flight.gcs import GcsReporter
 from companion.flight.mission import MissionConfig, MissionResult, MissionRunner
 from companion.flight.planner_worker import PlannerPool
 from companion.flight.vehicle import Vehicle
@@ -207,9 +208,15 @@ async def fly_async(opts: FlyOptions, fences: FenceSet | None = None, on_ready: 
         if path is not None:
             check_log_path(path, option=option)
     with (Tlog(tpath) if tpath is not None else contextlib.nullcontext()) as tlog, FlightLog(opts.log_path) as flog:
-        def ended(err: FlightError) -> MissionResult:
+        def ended(err: FlightError, link=None, legs: int = 1) -> MissionResult:
+            """The flight refused before it started; a vehicle already heard on ``link`` is told
+            (its GCS sees "Beeline: stop: …" and "end FAILED …", as for a refusal in flight)."""
             r = MissionResult(reason=str(err), exit_code=err.exit_code, error=err)
             flog.write("end", **r.summary(), exit_code=err.exit_code)
+            if link is not None:
+                gcs = GcsReporter(link, legs)
+                gcs.on_event("error", {"type": type(err).__name__, "message": str(err)})
+                gcs.on_end(r.verdict, 0, legs, r.reason)
             return r
 
         async with open_link(link_cfg) as link:
@@ -224,7 +231,7 @@ async def fly_async(opts: FlyOptions, fences: FenceSet | None = None, on_ready: 
                 try:
                     await vehicle.wait_ready(opts.ready_timeout_s, rate_hz=max(opts.mission_cfg.rate_hz, 10.0))
                 except FlightError as err:
-                    return ended(err)
+                    return ended(err, link if vehicle.state.heartbeats else None)
                 frame = _frame(vehicle)
                 flog.write("event", event="origin", source=vehicle.origin_source,
                            origin=[frame.lat_deg, frame.lon_deg, frame.alt_m],
@@ -240,7 +247,7 @@ async def fly_async(opts: FlyOptions, fences: FenceSet | None = None, on_ready: 
                         return r
                     fs = await _upload_fences(opts, vehicle, fs, legs, flog)
                 except FlightError as err:
-                    res = ended(err)
+                    res = ended(err, link)
                     res.origin_source, res.dialect = vehicle.origin_source, vehicle.dialect.name
                     return res
                 if on_ready:
