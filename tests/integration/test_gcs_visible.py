@@ -201,29 +201,31 @@ def test_beeline_demo_writes_a_tlog_beside_its_log(map1, tmp_path):
 
 
 async def test_gcs_is_told_of_a_refusal_before_takeoff(map1):
-    """A flight refused once the link is up (here: the vehicle is far outside the fence file) still
-    tells the ground station: "Beeline: stop: …" and "end FAILED …" (issue 23)."""
+    """A flight refused once the link is up, before the mission starts (here: fences from a vehicle
+    that holds none) still tells the ground station: "Beeline: stop: …" and "end FAILED …" (issue 23)."""
     from pymavlink.dialects.v20 import ardupilotmega as mav2
 
+    from companion.flight.errors import EXIT_FENCES
     from sim import MockVehicle, VehicleConfig
 
-    fs, anchor, _start, goal, _scenario = place_map(map1)
+    fs, anchor, start, goal, _scenario = place_map(map1)
+    lat, lon = anchor.to_geodetic(start[None])
     glat, glon = anchor.to_geodetic(goal[None])
     mcfg = MissionConfig(planner=PlannerConfig(profile="guided", sensing="known", margin_m=MARGIN_M),
                          time_scale=SPEEDUP, failsafe=FailsafeConfig())
     gcs = GcsClient()
     try:
-        cfg = VehicleConfig(dialect="ardupilot", sysid=1, home=(-33.9, 151.2, 10.0, 0.0), speedup=SPEEDUP, out=None,
-                            listen=("127.0.0.1", 0))
+        cfg = VehicleConfig(dialect="ardupilot", sysid=1, home=(float(lat[0]), float(lon[0]), anchor.alt_m, 0.0),
+                            speedup=SPEEDUP, out=None, listen=("127.0.0.1", 0), fences_path=None)
         async with MockVehicle(cfg) as v:
             async with Relay(v.listen_address[:2], ("127.0.0.1", gcs.port)) as relay:
                 opts = FlyOptions(connect=f"udpout:127.0.0.1:{relay.port}", goal=(float(glat[0]), float(glon[0])),
-                                  mission_cfg=mcfg)
-                result = await asyncio.wait_for(fly_async(opts, fences=fs), 60)
+                                  mission_cfg=mcfg, fences_from_vehicle=True)
+                result = await asyncio.wait_for(fly_async(opts), 60)
                 await asyncio.sleep(0.5)
     finally:
         gcs.close()
-    assert result.exit_code != EXIT_OK
+    assert result.exit_code == EXIT_FENCES, result.reason
     texts = [t for _sys, compid, _sev, t in gcs.texts if compid == mav2.MAV_COMP_ID_ONBOARD_COMPUTER]
     assert any(t.startswith("Beeline: stop: ") for t in texts), texts
     assert any(t.startswith("Beeline: end FAILED 0/1 legs") for t in texts), texts
