@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
+from pymavlink.generator.mavcrc import x25crc
 
 MSG_ID_LINK_NODE_STATUS = 8
 MSG_ID_TIME_ESTIMATE_TO_TARGET = 380
@@ -36,15 +37,22 @@ CRC_EXTRA: dict[int, int] = {
     MSG_ID_EVENT: 160,
     MSG_ID_CURRENT_EVENT_SEQUENCE: 106,
     MSG_ID_CURRENT_MODE: 193,
+    413: 77,  # RESPONSE_EVENT_ERROR
 }
 
-# Stream rates (Hz, simulated) of the extra messages: 1 + 1 + 0.5 + 0.3 = 2.8 per second.
+# Stream rates (Hz, simulated) of the extra messages: 1 + 1 + 0.5 + 0.5 = 3 per second (PX4
+# mavlink_main.cpp configures CURRENT_MODE at 0.5 Hz on the onboard link).
 EXTRA_RATES_HZ: dict[int, float] = {
     MSG_ID_LINK_NODE_STATUS: 1.0,
     MSG_ID_TIME_ESTIMATE_TO_TARGET: 1.0,
     MSG_ID_CURRENT_EVENT_SEQUENCE: 0.5,
-    MSG_ID_CURRENT_MODE: 0.3,
+    MSG_ID_CURRENT_MODE: 0.5,
 }
+MSG_ID_REQUEST_EVENT = 412
+MSG_ID_RESPONSE_EVENT_ERROR = 413
+#: Events kept for REQUEST_EVENT (PX4's mavlink_events.h keeps a small ring of recent events).
+EVENTS_KEPT = 20
+MAV_EVENT_ERROR_REASON_UNAVAILABLE = 0
 
 # Log levels (external = low nibble, internal = high nibble) as in libevents.
 LEVEL_CRITICAL, LEVEL_ERROR, LEVEL_WARNING, LEVEL_NOTICE, LEVEL_INFO = 2, 3, 4, 5, 6
@@ -160,6 +168,27 @@ def events_for_statustext(text: str) -> tuple[EventSpec, ...]:
     return REPORTS.get(text, ())
 
 
+#: CRC_EXTRA of the ids the vehicle reads raw (common.xml): REQUEST_EVENT.
+RX_CRC_EXTRA: dict[int, int] = {MSG_ID_REQUEST_EVENT: 33}
+
+
+def raw_frame(frame: bytes) -> tuple[int, bytes, tuple[int, int]] | None:
+    """(message id, payload, (sysid, compid)) of a MAVLink 2 frame the ardupilotmega codec does not
+    know, if it is one of :data:`RX_CRC_EXTRA` with a good checksum; None otherwise."""
+    if len(frame) < 12 or frame[0] != 0xFD:
+        return None
+    n = frame[1]
+    msg_id = frame[7] | frame[8] << 8 | frame[9] << 16
+    extra = RX_CRC_EXTRA.get(msg_id)
+    if extra is None or len(frame) < 12 + n:
+        return None
+    crc = x25crc(frame[1:10 + n])
+    crc.accumulate(bytes([extra]))
+    if crc.crc != (frame[10 + n] | frame[11 + n] << 8):
+        return None
+    return msg_id, bytes(frame[10:10 + n]), (frame[5], frame[6])
+
+
 class RawMessage(mavlink.MAVLink_message):
     """A message the ardupilotmega codec does not define, framed by pymavlink from a ready payload."""
 
@@ -230,12 +259,35 @@ class Px4Extras:
         self.sequence = 0
         self._next_due: dict[int, float] = {mid: 0.0 for mid in EXTRA_RATES_HZ}
         self.sent: dict[int, int] = {mid: 0 for mid in CRC_EXTRA}
+        self._kept: dict[int, RawMessage] = {}
+        self.resent = 0
 
     def event(self, spec: EventSpec, time_boot_ms: int, custom_mode: int = 0) -> RawMessage:
         msg = pack_event(spec, self.sequence, time_boot_ms, custom_mode)
+        self._kept[self.sequence] = msg
+        self._kept.pop((self.sequence - EVENTS_KEPT) & 0xFFFF, None)
         self.sequence = (self.sequence + 1) & 0xFFFF
         self.sent[MSG_ID_EVENT] += 1
         return msg
+
+    def answer_request(self, payload: bytes, requester: tuple[int, int]) -> list[RawMessage]:
+        """REQUEST_EVENT (412: first_sequence, last_sequence, target_system, target_component): the
+        kept events again, or RESPONSE_EVENT_ERROR for one no longer kept (mavlink_events.cpp)."""
+        first, last, _ts, _tc = struct.unpack("<HHBB", bytes(payload).ljust(6, b"\0")[:6])
+        n = ((last - first) & 0xFFFF) + 1
+        out: list[RawMessage] = []
+        for k in range(min(n, EVENTS_KEPT)):
+            q = (first + k) & 0xFFFF
+            msg = self._kept.get(q)
+            if msg is not None:
+                out.append(msg)
+                self.resent += 1
+            else:
+                oldest = min(self._kept, default=self.sequence)
+                out.append(RawMessage(MSG_ID_RESPONSE_EVENT_ERROR, "RESPONSE_EVENT_ERROR",
+                                      struct.pack("<HHBBB", q, oldest, requester[0], requester[1],
+                                                  MAV_EVENT_ERROR_REASON_UNAVAILABLE)))
+        return out
 
     def due(self, t_s: float) -> list[int]:
         """Ids of the extra streams due at simulated time t_s (each rescheduled one period on)."""

@@ -121,7 +121,16 @@ def on_set_mode(v: MockVehicle, msg: Any, src: tuple[int, int]) -> None:
     if not v.dialect.is_px4:  # ArduPilot ACKs SET_MODE with command = message id 11
         v._send_msg(v._mav.command_ack_encode(M.MAVLINK_MSG_ID_SET_MODE, result, 0, 0, src[0], src[1]))
 
+def on_request_event(v: MockVehicle, msg: Any, src: tuple[int, int]) -> None:
+    """PX4: send the requested events again (or RESPONSE_EVENT_ERROR); ArduPilot ignores it."""
+    if not v.dialect.is_px4:
+        return
+    for out in v._px4_extras.answer_request(msg.raw_payload, src):
+        v._send_msg(out)
+
+
 HANDLERS: dict[str, Handler] = {
+    "UNKNOWN_412": on_request_event,
     "HEARTBEAT": on_heartbeat,
     "PING": on_ping,
     "TIMESYNC": on_timesync,

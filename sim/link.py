@@ -18,7 +18,7 @@ from typing import Any, Callable
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from .config import Address, VehicleConfig
-from .events import GcsPeers
+from .events import GcsPeers, raw_frame
 from .faults import Faults
 from .peers import PeerTable
 from .signing import SigningGuard
@@ -40,6 +40,11 @@ PROTECTED_MSG_IDS = frozenset({
 })
 
 MessageSink = Callable[[Any, tuple[int, int]], None]
+
+
+#: Ids ardupilotmega lacks that the vehicle still answers (sim/handlers.py ``UNKNOWN_<id>``):
+#: REQUEST_EVENT (412, PX4's events protocol).
+RAW_HANDLED_IDS = frozenset({412})
 
 
 class _Sink:
@@ -257,10 +262,14 @@ class Link:
             else:
                 self.counters["rx_bad_other"] += 1
             return
+        raw = None
         if isinstance(msg, mavlink.MAVLink_unknown):
             self.counters["rx_unknown"] += 1
-            return
-        src = (msg.get_srcSystem(), msg.get_srcComponent())
+            raw = raw_frame(bytes(msg.data))
+            if raw is None or raw[0] not in RAW_HANDLED_IDS:
+                return
+            msg.raw_payload = raw[1]
+        src = raw[2] if raw is not None else (msg.get_srcSystem(), msg.get_srcComponent())
         if src[0] == 0:
             self.counters["rx_bad_other"] += 1
             return

@@ -55,6 +55,11 @@ class Px4Failsafe:
         self._was_armed = False
         self.events: list[tuple[float, str]] = []  # (t_s, what) for tests and the truth log
 
+    def intended_mode(self, mode: str) -> str:
+        """The user's intended mode (CURRENT_MODE's intended_custom_mode): during a failsafe that will
+        be undone it is still the user's (OFFBOARD), else the mode shown."""
+        return OFFBOARD if self._failsafe_mode is not None and mode == self._failsafe_mode else mode
+
     def on_mode_change(self, mode: str, reason: str) -> None:
         """Called by the vehicle on every mode change; user selections are remembered."""
         if reason in USER_REASONS:

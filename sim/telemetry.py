@@ -119,8 +119,8 @@ def px4_extra(v: MockVehicle, mid: int) -> Any:
         return pack_time_estimate_to_target()
     if mid == MSG_ID_CURRENT_EVENT_SEQUENCE:
         return v._px4_extras.current_event_sequence()
-    cm = v.dialect.custom_mode(v._mode)
-    return pack_current_mode(cm, cm)
+    # PX4 (streams/CURRENT_MODE.hpp): nav_state_display and nav_state_user_intention
+    return pack_current_mode(v.dialect.custom_mode(v._mode), v.dialect.custom_mode(v._px4_fs.intended_mode(v._mode)))
 
 
 def gen_heartbeat(v: MockVehicle) -> Any:

@@ -96,6 +96,9 @@ class MissionRunner(PlanLoop):
         self._warn_autopilot_rtl(start)
         removers = [v.link.add_listener(self.watch.on_message), v.link.add_listener(self.breach.on_message),
                     v.link.add_text_listener(self.breach.on_text)]
+        # every mode the autopilot shows, and its failsafe reports — also those re-requested after an
+        # outage that hid the HEARTBEATs (a 1 s PX4 RTL inside it): the log keeps the mode history
+        v.on_mode_note = lambda note: self._event("autopilot_mode", **note)
         try:
             # Spawning takes ~0.5 s of the other core: start it now, it comes up during takeoff.
             self.planner.start()

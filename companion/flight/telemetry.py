@@ -31,6 +31,7 @@ from companion.flight.target_ledger import TargetLedger
 from companion.flight.trust import PositionTrust, TrustConfig
 from companion.geo.frames import LocalFrame
 from companion.mavlink.link import Link
+from companion.mavlink.px4_events import FAILSAFE_EVENTS
 from companion.sensing.pose import PoseHistory
 from companion.sensing.sensed_world import SENSOR_TYPES
 
@@ -101,6 +102,13 @@ class VehicleTelemetry:
         self.targets = TargetLedger()
         self._remove = link.add_listener(self._on_message)
         self._remove_text = link.add_text_listener(self._on_text)
+        self._remove_mode = link.add_mode_listener(self._on_current_mode)
+        #: What the autopilot said of its mode, in order: (monotonic s, mode, intended mode, source)
+        #: from HEARTBEAT, CURRENT_MODE (PX4: the mode shown and the user's intended one — they
+        #: differ during a failsafe) and failsafe EVENTs (re-requested after an outage, so an
+        #: excursion that began and ended inside it is still seen). ``on_mode_note`` is told of each.
+        self.mode_history: collections.deque[tuple[float, str | None, str | None, str]] = collections.deque(maxlen=256)
+        self.on_mode_note: Callable[[dict], None] | None = None
 
     def vehicle_time_s(self, monotonic_s: float | None = None) -> float:
         """Vehicle seconds (wall seconds times the mock's speedup) of a monotonic time (default now)."""
@@ -140,6 +148,10 @@ class VehicleTelemetry:
             s.custom_mode = m.custom_mode
             s.mode = self.dialect.decode_mode(m.custom_mode) if m.base_mode & mav2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED else None
             s.armed = bool(m.base_mode & mav2.MAV_MODE_FLAG_SAFETY_ARMED)
+            last = self.mode_history[-1] if self.mode_history else None
+            if last is None or last[1] != s.mode:
+                self._note_mode(s.mode, last[2] if last is not None and last[3] == "CURRENT_MODE" else s.mode,
+                                "HEARTBEAT")
             s.system_status = m.system_status
             if self._await_hb_after_outage:
                 s.mode_after_outage = s.mode
@@ -197,6 +209,8 @@ class VehicleTelemetry:
     def _on_text(self, vt) -> None:
         if self.target is not None and (vt.src_system, vt.src_component) != self.target:
             return
+        if vt.source == "EVENT" and vt.event_id in FAILSAFE_EVENTS:
+            self._note_mode(None, None, "EVENT", vt.text)
         if is_breach_report(vt):
             self.last_breach_report = (vt.monotonic_s, vt.text)
         elif FAILSAFE_TEXT.search(vt.text) and not self._breach_recent(vt.monotonic_s):
@@ -268,3 +282,23 @@ class VehicleTelemetry:
     def close(self) -> None:
         self._remove()
         self._remove_text()
+        self._remove_mode()
+
+    def _note_mode(self, mode: str | None, intended: str | None, source: str, text: str = "") -> None:
+        last = self.mode_history[-1] if self.mode_history else None
+        if not text and last is not None and (last[1], last[2]) == (mode, intended):
+            return
+        self.mode_history.append((time.monotonic(), mode, intended, source))
+        if self.on_mode_note is not None:
+            note = {"mode": mode, "intended": intended, "source": source, **({"text": text} if text else {})}
+            try:
+                self.on_mode_note(note)
+            except Exception:
+                log.exception("mode note failed")
+
+    def _on_current_mode(self, cm) -> None:
+        """CURRENT_MODE (436) from the locked autopilot: the mode shown and the one the user intends."""
+        if self.target is None or (cm.src_system, cm.src_component) != self.target:
+            return
+        self._note_mode(self.dialect.decode_mode(cm.custom_mode), self.dialect.decode_mode(cm.intended_custom_mode),
+                        "CURRENT_MODE")

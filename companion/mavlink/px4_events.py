@@ -45,6 +45,12 @@ GEOFENCE_BREACH_EVENTS = frozenset(
     px4_event_id(n) for n in ("check_gf_violation_custom_gf", "check_gf_violation_max_hor_dist",
                               "check_gf_violation_max_alt"))
 
+#: PX4's failsafe reports (commander/failsafe/framework.cpp): the autopilot switched mode by itself.
+FAILSAFE_EVENTS = frozenset(
+    px4_event_id(n) for n in ("commander_failsafe_enter_generic", "commander_failsafe_enter",
+                              "commander_failsafe_enter_generic_hold", "commander_failsafe_enter_hold",
+                              "commander_failsafe_enter_autopilot_disengaged"))
+
 #: PX4's generic arming refusal ("Arming denied: Resolve system health failures first"): the specific
 #: reason is the health or arming check event sent beside it.
 GENERIC_REFUSAL_EVENTS = frozenset(px4_event_id(n) for n in ("commander_arm_denied_resolve_failures",))

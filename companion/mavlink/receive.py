@@ -24,6 +24,9 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from companion.mavlink.config import LinkConfig
 from companion.mavlink.errors import LinkTimeout
 from companion.mavlink.frames import crc_ok, parse_header
+from companion.mavlink.px4_event_protocol import (CURRENT_EVENT_SEQUENCE_ID, CURRENT_MODE_ID, CurrentMode,
+                                                  EventSequence, RequestEvent, decode_current_event_sequence,
+                                                  decode_current_mode)
 from companion.mavlink.px4_events import EVENT_MSG_ID, GENERIC_REFUSAL_EVENTS, Px4Event, decode_event
 from companion.mavlink.target_lock import LinkTargetLock
 from companion.mavlink.texts import StatustextAssembler, VehicleText
@@ -58,6 +61,10 @@ class LinkReceiver(LinkTargetLock):
         self._listeners: list[Callable[[Any], None]] = []
         self._text_listeners: list[Callable[[VehicleText], None]] = []
         self._event_listeners: list[Callable[[Px4Event], None]] = []
+        self._mode_listeners: list[Callable[[CurrentMode], None]] = []
+        #: PX4 event sequence per sender (companion/mavlink/px4_event_protocol.py): missed EVENTs are
+        #: asked for again with REQUEST_EVENT.
+        self.event_sequences: dict[tuple[int, int], EventSequence] = {}
         self._waiters: list[tuple[frozenset[str] | None, Callable[[Any], bool] | None, asyncio.Future]] = []
         self._last_seq: dict[tuple[int, int], int] = {}
         self._assembler = StatustextAssembler()
@@ -165,10 +172,34 @@ class LinkReceiver(LinkTargetLock):
         self.last_rx_monotonic = time.monotonic()
         if h.msg_id in c.unknown_ids or len(c.unknown_ids) < _MAX_UNKNOWN_IDS:
             c.unknown_ids[h.msg_id] = c.unknown_ids.get(h.msg_id, 0) + 1
+        src = (h.src_system, h.src_component)
         if h.msg_id == EVENT_MSG_ID:
             ev = decode_event(h.payload, h.src_system, h.src_component)
             if ev is not None:
                 self._on_event(ev)
+                self._ask_again(src, lambda q: q.on_event(ev.sequence, time.monotonic()))
+        elif h.msg_id == CURRENT_EVENT_SEQUENCE_ID:
+            seq = decode_current_event_sequence(h.payload)
+            if seq is not None:
+                self._ask_again(src, lambda q: q.on_current(seq, time.monotonic()))
+        elif h.msg_id == CURRENT_MODE_ID:
+            cm = decode_current_mode(h.payload, h.src_system, h.src_component)
+            if cm is not None:
+                for fn in list(self._mode_listeners):
+                    try:
+                        fn(cm)
+                    except Exception:
+                        log.exception("mode listener %r failed", fn)
+
+    def _ask_again(self, src: tuple[int, int], step: Callable[[EventSequence], tuple[int, int] | None]) -> None:
+        """Track the target's event sequence; REQUEST_EVENT for the events it sent that never came."""
+        if self.target is None or src != self.target:
+            return
+        q = self.event_sequences.setdefault(src, EventSequence())
+        rng = step(q)
+        if rng is not None:
+            log.info("PX4 events %d..%d missed: asking for them again", *rng)
+            self.send(RequestEvent(src[0], src[1], *rng))
 
     def _dispatch(self, m: Any) -> None:
         c = self.counters
@@ -229,6 +260,10 @@ class LinkReceiver(LinkTargetLock):
     def add_text_listener(self, fn: Callable[[VehicleText], None]) -> Callable[[], None]:
         """Call ``fn(text)`` for every whole STATUSTEXT and every PX4 EVENT (any sender); returns a remover."""
         return _add(self._text_listeners, fn)
+
+    def add_mode_listener(self, fn: Callable[[CurrentMode], None]) -> Callable[[], None]:
+        """Call ``fn(current_mode)`` for every CURRENT_MODE (436) the link decodes; returns a remover."""
+        return _add(self._mode_listeners, fn)
 
     def add_event_listener(self, fn: Callable[[Px4Event], None]) -> Callable[[], None]:
         """Call ``fn(event)`` for every decoded PX4 EVENT; returns a remover."""
