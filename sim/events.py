@@ -75,7 +75,8 @@ def event_id(name: str, namespace: int = PX4_NAMESPACE) -> int:
 #: PX4's arguments as the mock fills them: every mode (navigation_mode_group_t), the "system" health
 #: component index (health reports carry both first), and the enums' values it uses.
 ALL_MODES = 0xFFFFFFFF
-HEALTH_SYSTEM = 1
+OFFBOARD_MODES = 16384   # navigation_mode_group_t bit of Offboard, as PX4 SIH sent it
+HEALTH_SYSTEM = 20       # health_component_t index of "system" (PX4 SIH: check_gf_violation_custom_gf [.., 20])
 ACTION_HOLD, ACTION_RTL, ACTION_LAND = 5, 6, 7          # failsafe_action_t
 CAUSE_GCS_LOSS = 2                                       # failsafe_cause_t
 BY_EXTERNAL_COMMAND, BY_LANDING, BY_PREFLIGHT_INACTION, BY_FAILSAFE = 4, 6, 7, 14  # arm_disarm_reason_t
@@ -101,9 +102,9 @@ class EventSpec:
         return event_id(self.name)
 
 
-def _check(name: str, text: str) -> EventSpec:
+def _check(name: str, text: str, modes: int = ALL_MODES) -> EventSpec:
     """A health / arming check report (modes, health component index first, as PX4's Report sends)."""
-    return EventSpec(name, text, LEVEL_ERROR, "<IB", (ALL_MODES, HEALTH_SYSTEM))
+    return EventSpec(name, text, LEVEL_ERROR, "<IB", (modes, HEALTH_SYSTEM))
 
 
 _GENERIC_REFUSAL = EventSpec("commander_arm_denied_resolve_failures",
@@ -136,9 +137,13 @@ REPORTS: dict[str, tuple[EventSpec, ...]] = {
                   LEVEL_CRITICAL, "<IB", (MODE, NAV_OFFBOARD)),),
     "Disarming denied: not landed": (
         EventSpec("commander_disarm_denied_not_landed", "Disarming denied: not landed", LEVEL_CRITICAL),),
-    "Failsafe activated: switching to RTL": (_failsafe(ACTION_RTL),),
-    "Failsafe activated: switching to Hold": (_failsafe(ACTION_HOLD),),
-    "Failsafe activated: switching to Land": (_failsafe(ACTION_LAND),),
+    # a failsafe: STATUSTEXT "Failsafe activated", the EVENT names the action; an offboard loss (PX4
+    # SIH offboard_loss_3s) reports the failing check first
+    **{f"offboard loss: {w}": (_check("check_modes_offboard_signal", "No offboard signal", OFFBOARD_MODES),
+                               _failsafe(a)) for w, a in (("RTL", ACTION_RTL), ("Hold", ACTION_HOLD), ("Land", ACTION_LAND))},
+    **{f"geofence: {w}": (_failsafe(a),) for w, a in (("RTL", ACTION_RTL), ("Hold", ACTION_HOLD), ("Land", ACTION_LAND))},
+    "Failsafe warning:": (EventSpec("commander_failsafe_enter_generic_warn", "Failsafe warning:", LEVEL_WARNING,
+                                    "<I", (MODE,)),),
     "GCS connection loss: switching to RTL": (
         EventSpec("commander_failsafe_enter", "{3}: switching to {2}", LEVEL_CRITICAL, "<IBB",
                   (MODE, ACTION_RTL, CAUSE_GCS_LOSS)),),

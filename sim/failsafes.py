@@ -48,8 +48,10 @@ def on_breach(v: MockVehicle, b: Any) -> None:
     if v.dialect.is_px4:
         mode = {2: "AUTO.LOITER", 3: "AUTO.RTL", 5: "AUTO.LAND"}.get(action)
         if mode is not None:  # failsafe/framework.cpp: geofence is a generic cause
-            telemetry.statustext(v, f"Failsafe activated: switching to {FAILSAFE_ACTION_WORD[mode]}",
-                                 M.MAV_SEVERITY_CRITICAL)
+            telemetry.statustext(v, "Failsafe activated", M.MAV_SEVERITY_CRITICAL,
+                                 f"geofence: {FAILSAFE_ACTION_WORD[mode]}")
+        elif action == 1:  # GF_ACTION 1 (warning): PX4 SIH sent commander_failsafe_enter_generic_warn
+            telemetry.statustext(v, "Failsafe warning:", M.MAV_SEVERITY_WARNING)
         if action == 4:
             modes.disarm(v, "geofence terminate")
     else:
@@ -79,8 +81,8 @@ def step(v: MockVehicle, t: float) -> None:
     if action == 0 or v._gcs_failsafe or t - v._gcs_last_hb_s <= timeout:
         return
     v._gcs_failsafe = True
-    telemetry.statustext(v, "GCS Failsafe" if not v.dialect.is_px4 else "GCS connection loss: switching to RTL",
-                         M.MAV_SEVERITY_CRITICAL)
+    telemetry.statustext(v, "GCS Failsafe" if not v.dialect.is_px4 else "Failsafe activated",
+                         M.MAV_SEVERITY_CRITICAL, None if not v.dialect.is_px4 else "GCS connection loss: switching to RTL")
     if v._log is not None:
         v._log.write({"event": "gcs_failsafe", "t_s": t, "action": action})
     if kill:

@@ -103,23 +103,23 @@ class Px4Failsafe:
         act = x.loss_action
         self.events.append((x.t_s, f"offboard lost, action {act}"))
         if act in (6, 7):
-            self._notify("Failsafe activated: switching to Hold")
+            self._notify("offboard loss: Hold")
             self._set_mode("AUTO.LOITER", "offboard loss")
             self._disarm("offboard loss")
             return
         if x.on_ground:
-            self._notify("Failsafe activated: switching to Hold")
+            self._notify("offboard loss: Hold")
             self._set_mode("AUTO.LOITER", "offboard loss")  # not flying: hold (auto-disarm follows)
             self._failsafe_mode = "AUTO.LOITER"
             return
         explicit = {3: "AUTO.RTL", 4: "AUTO.LAND", 5: "AUTO.LOITER"}.get(act)
         if explicit is not None:
-            self._notify(f"Failsafe activated: switching to {FAILSAFE_ACTION_WORD[explicit]}")
+            self._notify(f"offboard loss: {FAILSAFE_ACTION_WORD[explicit]}")
             self._set_mode(explicit, "offboard loss")
             self._user_mode = explicit  # PX4 makes it the user's intended mode: it stays
             return
         # 0 Position, 1 Altitude, 2 Stabilized (and unknown values) need RC: PX4 falls back to Return
-        self._notify("Failsafe activated: switching to RTL")
+        self._notify("offboard loss: RTL")
         self._set_mode("AUTO.RTL", "offboard loss")
         self._failsafe_mode = "AUTO.RTL"
 

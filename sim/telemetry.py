@@ -47,15 +47,16 @@ CAPABILITIES = {
 }
 
 
-def statustext(v: MockVehicle, text: str, severity: int) -> None:
-    """STATUSTEXT to every link (ArduPilot); PX4: to ground-station links only, plus an EVENT to all."""
+def statustext(v: MockVehicle, text: str, severity: int, report: str | None = None) -> None:
+    """STATUSTEXT to every link (ArduPilot); PX4: to ground-station links only, plus the EVENTs PX4
+    sends with it to all (sim/events.py REPORTS[``report`` or ``text``])."""
     log.info("STATUSTEXT %s", text)
     msg = v._mav.statustext_encode(severity, text.encode("ascii", "replace")[:50])
     if not v.dialect.is_px4:
         v._send_msg(msg)
         return
     v._send_msg(msg, only=v._link.gcs_peers.is_gcs)
-    for spec in events_for_statustext(text):
+    for spec in events_for_statustext(report or text):
         v._send_msg(v._px4_extras.event(spec, boot_ms(v), v.dialect.custom_mode(v._mode)))
 
 

@@ -122,7 +122,8 @@ class MockVehicle:
         self._shaper = Shaper(self.dialect.name, self.params, self._tracker)
         self._px4_fs = Px4Failsafe(set_mode=lambda m, r: modes.set_mode(self, m, reason=r),
                                    disarm=self._disarm_quietly,
-                                   notify=lambda text: telemetry.statustext(self, text, M.MAV_SEVERITY_CRITICAL))
+                                   notify=lambda report: telemetry.statustext(self, "Failsafe activated",
+                                                                                 M.MAV_SEVERITY_CRITICAL, report))
         self._px4_extras = Px4Extras()
         self._unsupported_ids = ((frozenset() if self.dialect.streams_fence_status
                                   else frozenset({M.MAVLINK_MSG_ID_FENCE_STATUS}))

@@ -98,6 +98,9 @@ class _Link:
     def add_text_listener(self, fn):
         return lambda: None
 
+    def add_mode_listener(self, fn):
+        return lambda: None
+
     def send(self, msg) -> None:
         self.sent.append(msg)
 

@@ -15,4 +15,5 @@ async def test_do_change_speed_limits_guided_but_not_px4_offboard(dialect, mode,
         v._speed_override_mps = 2.0
         v._mode = mode  # a mode name, as the mock keeps it
         vmax = guidance.current_limits(v).max_speed_h_mps
-        assert vmax == (2.0 if limited else 5.0)
+        # PX4 OFFBOARD is bounded by MPC_XY_VEL_MAX alone (PX4's default 12 m/s)
+        assert vmax == (2.0 if limited else (12.0 if dialect == "px4" else 5.0))

@@ -48,7 +48,7 @@ def test_px4_offboard_proof_of_life_and_loss(threaded_vehicle, client_factory):
     # stop streaming: after COM_OF_LOSS_T (1 s simulated) + the failsafe delay the vehicle leaves OFFBOARD;
     # COM_OBL_RC_ACT=0 (position mode) needs RC, so without one PX4 returns (AUTO.RTL), as observed
     c.drain()
-    assert c.recv("STATUSTEXT", 5, cond=lambda t: t.text == "Failsafe activated: switching to RTL") is not None
+    assert c.recv("STATUSTEXT", 5, cond=lambda t: t.text == "Failsafe activated") is not None
     s = v.wait_until_blocking(lambda s: s.mode != "OFFBOARD", 5)
     assert s.mode == "AUTO.RTL"
     # land -> auto disarm ~2 s after touchdown

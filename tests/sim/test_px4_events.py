@@ -28,8 +28,9 @@ def test_mock_events_decode_to_what_px4_would_show():
             payload = msg._raw_payload
             eid, = struct.unpack_from("<I", payload)
             texts[(text, spec.name)] = cat.text(eid, payload[13:])
-    assert texts[("Failsafe activated: switching to Hold", "commander_failsafe_enter_generic")] == \
-        "Failsafe activated: switching to Hold"
+    assert texts[("geofence: Hold", "commander_failsafe_enter_generic")] == "Failsafe activated: switching to Hold"
+    assert texts[("offboard loss: RTL", "commander_failsafe_enter_generic")] == "Failsafe activated: switching to RTL"
+    assert texts[("offboard loss: RTL", "check_modes_offboard_signal")] == "No offboard signal"
     assert texts[("GCS connection loss: switching to RTL", "commander_failsafe_enter")] == \
         "GCS connection loss: switching to RTL"
     assert texts[("Armed by external command", "commander_armed_by")] == "Armed by external command"
