@@ -45,6 +45,11 @@ from companion.flight.flightlog import zones_json
 from companion.flight.mission_config import FLIGHT_TRACKING_BUDGET_M, MissionConfig, Then, leg_altitudes
 from companion.flight.mission_result import LEFT_GROUND_M, MissionResult
 from companion.flight.vehicle import SettleRule
+
+#: Settled over the landing point: this close (m). PX4 SIH hovering in OFFBOARD wandered up to
+#: 0.62 m from its held target, and LAND descends from where it stops: 0.3 m + the wander stays
+#: within the 1 m a user expects of "land at the goal".
+SETTLE_RADIUS_M = 0.3
 from companion.flight.plan_loop import PlanLoop
 from companion.flight.speed_setting import set_pace
 from companion.geo.frames import LocalFrame
@@ -268,7 +273,7 @@ class MissionRunner(PlanLoop):
             land_at = await self._return_home()
         if cfg.then in ("land", "rtl"):
             # hold the goal (home) until the vehicle has stopped over it, then LAND: it lands where it stops
-            offset = await v.settle_at(np.asarray(land_at, dtype=float), SettleRule(radius_m=min(cfg.acceptance_m, 0.5)))
+            offset = await v.settle_at(np.asarray(land_at, dtype=float), SettleRule(radius_m=min(cfg.acceptance_m, SETTLE_RADIUS_M)))
             self._event("settled", offset_m=round(offset, 2))
             self.watch.own_mode_change()
             await v.land(cfg.land_timeout_s)

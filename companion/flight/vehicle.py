@@ -80,7 +80,7 @@ class SettleRule:
     """When a vehicle has stopped over its landing point: within ``radius_m`` (m) and slower than
     ``speed_mps`` (m/s, measured), waited for at most ``timeout_s`` (vehicle s)."""
 
-    radius_m: float = 0.5
+    radius_m: float = 0.3
     speed_mps: float = 0.3
     timeout_s: float = 20.0
 
