@@ -166,9 +166,11 @@ def gen_gps_raw_int(v: MockVehicle) -> Any:
     fix = v.faults.gps_fix(v._sim_time_s)  # degraded during a GPS glitch
     vel = int(math.hypot(pm.vn_mps, pm.ve_mps) * 100)
     cog = int(math.degrees(math.atan2(pm.ve_mps, pm.vn_mps)) % 360 * 100) if vel > 10 else 65535
+    # h_acc (mm, MAVLink 2 extension): the receiver's horizontal accuracy, as ArduPilot forwards it
+    h = v.faults.estimator_health(v._sim_time_s)
     return v._mav.gps_raw_int_encode(int(v._sim_time_s * 1e6), fix.fix_type, int(round(lat * 1e7)),
                                      int(round(lon * 1e7)), int(alt * 1000), fix.eph_cm, fix.epv_cm, vel, cog,
-                                     fix.satellites)
+                                     fix.satellites, h_acc=int(h.pos_horiz_accuracy_m * 1000))
 
 
 def gen_ekf_status_report(v: MockVehicle) -> Any:

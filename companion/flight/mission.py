@@ -289,7 +289,14 @@ class MissionRunner(PlanLoop):
         border included; metres, negative inside)."""
         if len(r.track_ne) and self.obstacles.count + int(self.obstacles.has_inclusion):
             raw = replace(self.obstacles, margin_m=0.0)
-            r.min_clearance_m = float(np.min(raw.clearance(r.track_ne)))
+            clear = raw.clearance(r.track_ne)
+            r.min_clearance_m = float(np.min(clear))
+            # the figure is the estimate's: the truth may be nearer by the error the vehicle states
+            acc = np.asarray(self._track_acc[:len(clear)], dtype=float)
+            if len(acc) == len(clear) and np.isfinite(acc).any():
+                acc = np.where(np.isfinite(acc), acc, np.nanmax(acc))
+                r.clearance_error_m = float(np.max(acc))
+                r.min_clearance_bound_m = float(np.min(clear - acc))
         a, b = self._cruise_from, self._cruise_to
         if a is not None and b is not None and b[0] > a[0]:
             r.takeoff_to_arrival_s = b[0] - a[0]
@@ -330,6 +337,8 @@ class MissionRunner(PlanLoop):
                 self._event("track_breach", pos_ne=p)
             if not self._track or math.hypot(p[0] - self._track[-1][0], p[1] - self._track[-1][1]) > 0.05:
                 self._track.append((float(p[0]), float(p[1])))
+                acc = v.state.pos_accuracy_m
+                self._track_acc.append(math.nan if acc is None else float(acc))
                 self.flog.write("pos", pos_ne=p, alt_m=v.altitude_m(), mode=v.state.mode, trusted=trusted)
 
     def status_text(self) -> str:

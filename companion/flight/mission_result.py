@@ -43,6 +43,12 @@ class MissionResult:
     mean_speed_mps: float = float("nan")
     #: the measured track's least clearance to the raw zones and the area's border, m (NaN: none)
     min_clearance_m: float = float("nan")
+    #: the largest horizontal error the vehicle stated for its position during the flight (m; PX4
+    #: ESTIMATOR_STATUS pos_horiz_accuracy, ArduPilot GPS_RAW_INT h_acc), and the least of
+    #: (clearance − stated error) over the track: the truth is at least that far, if the vehicle's
+    #: figure is honest. NaN: the vehicle stated none.
+    clearance_error_m: float = float("nan")
+    min_clearance_bound_m: float = float("nan")
     #: the cruise speed flown (m/s) and where it came from (continuous flight; NaN / "": step by step)
     speed_mps: float = float("nan")
     speed_source: str = ""
@@ -104,6 +110,8 @@ class MissionResult:
             **({"flight_time_vehicle_s": round(self.flight_time_s * self.time_scale, 1)} if self.time_scale != 1.0 else {}),
             "takeoff_to_arrival_s": round(self.takeoff_to_arrival_s, 1), "mean_speed_mps": round(self.mean_speed_mps, 2),
             "min_clearance_m": round(self.min_clearance_m, 2),
+            **({"clearance_error_m": round(self.clearance_error_m, 2),
+                "min_clearance_bound_m": round(self.min_clearance_bound_m, 2)} if np.isfinite(self.clearance_error_m) else {}),
             **({"touchdown_offset_m": round(self.touchdown_offset_m, 2)} if self.touchdown_offset_m is not None else {}),
         }
 

@@ -84,6 +84,8 @@ class PlanLoop(Cruising):
         vehicle.time_scale = cfg.time_scale
         self.watch = TakeoverWatch(vehicle, cfg.failsafe)
         self._track: list[tuple[float, float]] = []
+        #: the vehicle's stated horizontal accuracy (m) at each track sample (nan: none stated)
+        self._track_acc: list[float] = []
         self._leg = 0
         self._fuse_s = 0.0
         self._last_plan_s = float("nan")

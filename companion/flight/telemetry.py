@@ -52,6 +52,9 @@ class VehicleState:
 
     mode: str | None = None
     custom_mode: int | None = None
+    #: The autopilot's own figure of its horizontal position error (m): PX4 ESTIMATOR_STATUS
+    #: ``pos_horiz_accuracy``, ArduPilot GPS_RAW_INT ``h_acc``; None until one is heard.
+    pos_accuracy_m: float | None = None
     armed: bool = False
     system_status: int | None = None
     heartbeat_monotonic: float | None = None
@@ -183,6 +186,14 @@ class VehicleTelemetry:
             s.ekf_origin = (m.latitude / 1e7, m.longitude / 1e7, m.altitude / 1000.0)
         elif t == "EXTENDED_SYS_STATE":
             s.landed_state = m.landed_state
+        elif t == "ESTIMATOR_STATUS":
+            acc = float(m.pos_horiz_accuracy)
+            if math.isfinite(acc) and acc > 0:
+                s.pos_accuracy_m = acc
+        elif t == "GPS_RAW_INT" and not self.dialect.is_px4:
+            h_acc = int(getattr(m, "h_acc", 0) or 0)  # MAVLink 2 extension, mm; 0 = not known
+            if h_acc > 0:
+                s.pos_accuracy_m = h_acc / 1000.0
         elif t == "FENCE_STATUS":
             s.fence_breaches = m.breach_count
         elif t in ("POSITION_TARGET_LOCAL_NED", "POSITION_TARGET_GLOBAL_INT"):
