@@ -149,6 +149,9 @@ def _message_id(p1: float) -> int:
 def _set_message_interval(v: MockVehicle, a: CommandArgs, follow_up: FollowUps) -> int:
     mid = _message_id(a.p1)
     if mid not in telemetry.GENERATORS or mid in ON_REQUEST_ONLY or mid in v._unsupported_ids:
+        if not v.dialect.is_px4 and mid not in ON_REQUEST_ONLY:  # GCS_MAVLINK::set_message_interval
+            follow_up.append(lambda: telemetry.statustext(v, f"No ap_message for mavlink id ({mid})",
+                                                          mavlink.MAV_SEVERITY_INFO))
         return MAV_RESULT_DENIED
     v._streams.set_interval_us(mid, a.p2, v._sim_time_s)
     return MAV_RESULT_ACCEPTED

@@ -12,10 +12,14 @@ max_distance + 1 (the MAVLink convention). Two messages carry a scan:
   (and `increment` its rounded integer), distances in cm (elements beyond `sectors`: UINT16_MAX =
   unknown), min_distance 20 cm, max_distance = range in cm, time_usec = vehicle boot time,
   sensor_type MAV_DISTANCE_SENSOR_LASER;
-- DISTANCE_SENSOR (132), ArduPilot's way of forwarding its proximity sectors: 8 messages per scan,
-  orientation MAV_SENSOR_ROTATION_NONE..YAW_315 (0..7, body frame 45° sectors centred on 0°,
-  45°, ...), current_distance = the minimum of the scan's elements whose angle lies in the sector
-  ([45k - 22.5°, 45k + 22.5°)), max_distance + 1 when none sees anything, type LASER, id = k.
+- DISTANCE_SENSOR (132), as ArduPilot's GCS_MAVLINK::send_proximity forwards its proximity
+  sectors: one message per body sector k = 0..7 (orientation MAV_SENSOR_ROTATION_NONE..YAW_315,
+  45° sectors centred on 0°, 45°, ...), current_distance = the minimum of the scan's elements whose
+  angle lies in the sector ([45k - 22.5°, 45k + 22.5°)), type LASER, id PROXIMITY_SENSOR_ID_START
+  (10) + k, covariance 0, horizontal_fov and vertical_fov 0, no quaternion; a sector that sees
+  nothing is sent at max_distance once it has ever seen something, and not at all before (the
+  ``proximity_ever_valid_bitmask``). ArduPilot never sends OBSTACLE_DISTANCE (the mock's ArduPilot
+  dialect refuses to stream it); PX4 streams OBSTACLE_DISTANCE (its ``obstacle_distance_fused``).
 
 Randomness is seeded per scan from (VehicleConfig.seed, the scan's time in ms): the same seed and
 the same pose at the same time give the same messages, whatever was scanned before. A dropout
@@ -25,7 +29,6 @@ duration_s) nothing is scanned or sent.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -40,6 +43,7 @@ MIN_DISTANCE_CM = 20
 UINT16_MAX = 65535
 MAVLINK_SECTORS = 72        # OBSTACLE_DISTANCE's fixed array length
 DS_SECTORS = 8              # DISTANCE_SENSOR orientations 0..7 (YAW_0..YAW_315)
+DS_ID_START = 10            # ArduPilot's PROXIMITY_SENSOR_ID_START: sector k is sensor id 10 + k
 MAX_RANGE_M = 600.0         # the cm fields are uint16
 
 
@@ -78,6 +82,7 @@ class ProximitySensor:
         self.scans = 0
         self.dropped = 0
         self._last: Scan | None = None
+        self._ever_valid = 0        # bit k: DISTANCE_SENSOR sector k has seen something (ArduPilot)
 
     def in_outage(self, t_s: float) -> bool:
         if self.outage is None:
@@ -133,9 +138,17 @@ class ProximitySensor:
         return out
 
     def distance_sensors(self, mav: Any, scan: Scan) -> list[Any]:
-        """DISTANCE_SENSOR (132) x 8 of a scan, ArduPilot style (orientation = id = sector 0..7)."""
+        """DISTANCE_SENSOR (132) of a scan as ArduPilot's send_proximity sends them: sector k
+        (orientation k) as id 10 + k, fov 0; a sector that sees nothing at max_distance, skipped
+        until it has seen something once."""
         ms = int(round(scan.t_s * 1000)) & 0xFFFFFFFF
-        fov = math.radians(45.0)
-        return [mav.distance_sensor_encode(ms, MIN_DISTANCE_CM, self.max_cm, d, M.MAV_DISTANCE_SENSOR_LASER, k, k, 0,
-                                           fov, 0.0, [0.0, 0.0, 0.0, 0.0], 0)
-                for k, d in enumerate(self.sector_minima_cm(scan))]
+        out = []
+        for k, d in enumerate(self.sector_minima_cm(scan)):
+            if d <= self.max_cm:
+                self._ever_valid |= 1 << k
+            elif not self._ever_valid & (1 << k):
+                continue
+            out.append(mav.distance_sensor_encode(ms, MIN_DISTANCE_CM, self.max_cm, min(d, self.max_cm),
+                                                  M.MAV_DISTANCE_SENSOR_LASER, DS_ID_START + k, k, 0,
+                                                  0.0, 0.0, [0.0, 0.0, 0.0, 0.0], 0))
+        return out

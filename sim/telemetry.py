@@ -140,6 +140,11 @@ def gen_heartbeat(v: MockVehicle) -> Any:
                                    v.dialect.custom_mode(v._mode), status)
 
 
+def config_sensors(v: MockVehicle) -> bool:
+    """Whether the mock has its proximity sensor (VehicleConfig.sensors)."""
+    return M.MAVLINK_MSG_ID_DISTANCE_SENSOR not in v._unsupported_ids
+
+
 def gen_sys_status(v: MockVehicle) -> Any:
     present = enabled = health = SENSORS_OK
     if v.faults.gps_glitching(v._sim_time_s) or v.faults.reject_arm:
@@ -155,6 +160,13 @@ def gen_sys_status(v: MockVehicle) -> Any:
             enabled |= M.MAV_SYS_STATUS_GEOFENCE
     if not v.fence.breached:
         health |= M.MAV_SYS_STATUS_GEOFENCE
+    # MAV_SYS_STATUS_SENSOR_PROXIMITY as ArduCopter sets it (GCS_Mavlink: present, enabled, and
+    # healthy unless AP_Proximity::sensor_failed — no fresh data); the mock's PX4 sends no such bit
+    if config_sensors(v) and not v.dialect.is_px4:
+        present |= M.MAV_SYS_STATUS_SENSOR_PROXIMITY
+        enabled |= M.MAV_SYS_STATUS_SENSOR_PROXIMITY
+        if not v.proximity.in_outage(v._sim_time_s):
+            health |= M.MAV_SYS_STATUS_SENSOR_PROXIMITY
     volts = battery_mv(v)
     return v._mav.sys_status_encode(present, enabled, health, 250, volts, 1000 if v._armed else 50,
                                     int(v._battery_pct), 0, 0, 0, 0, 0, 0)

@@ -128,6 +128,9 @@ class MockVehicle:
         self._unsupported_ids = ((frozenset() if self.dialect.streams_fence_status
                                   else frozenset({M.MAVLINK_MSG_ID_FENCE_STATUS}))
                                  | (frozenset() if config.sensors else frozenset(SENSOR_IDS))
+                                 # ArduPilot has no OBSTACLE_DISTANCE stream (no ap_message for 330):
+                                 # its proximity sectors go out as DISTANCE_SENSOR only
+                                 | (frozenset() if self.dialect.is_px4 else frozenset({M.MAVLINK_MSG_ID_OBSTACLE_DISTANCE}))
                                  | (frozenset() if config.traffic is not None else frozenset(TRAFFIC_IDS)))
         self._pm = dyn.PointMass(yaw_rad=self._home_yaw_rad)
         self._sim_time_s = 0.0

@@ -112,14 +112,18 @@ class PlanLoop(Cruising):
             self.result.sensing = True
 
     async def _request_sensor_streams(self) -> None:
-        """Ask for ATTITUDE, OBSTACLE_DISTANCE and DISTANCE_SENSOR at the setpoint rate: ArduPilot
-        sends the proximity sectors in its EXTRA3 group, often slower than the stale limit. A
-        vehicle that refuses keeps its own rates (logged); the stale rule still holds the flight."""
+        """Ask for ATTITUDE and the proximity readings at the setpoint rate: ArduPilot sends its
+        proximity sectors as DISTANCE_SENSOR in its EXTRA3 group, often slower than the stale
+        limit, and has no OBSTACLE_DISTANCE stream (it answers DENIED, "No ap_message for mavlink
+        id (330)": not asked); PX4 streams both. A vehicle that refuses keeps its own rates
+        (logged); the stale rule still holds the flight."""
         from pymavlink.dialects.v20 import ardupilotmega as mav2
 
         us = 1e6 / max(self.cfg.rate_hz, 10.0)
-        for msg_id in (mav2.MAVLINK_MSG_ID_ATTITUDE, mav2.MAVLINK_MSG_ID_OBSTACLE_DISTANCE,
-                       mav2.MAVLINK_MSG_ID_DISTANCE_SENSOR):
+        ids = [mav2.MAVLINK_MSG_ID_ATTITUDE, mav2.MAVLINK_MSG_ID_DISTANCE_SENSOR]
+        if self.vehicle.dialect.is_px4:
+            ids.append(mav2.MAVLINK_MSG_ID_OBSTACLE_DISTANCE)
+        for msg_id in ids:
             await self.vehicle.set_message_interval(msg_id, us)
 
     @property
@@ -128,10 +132,12 @@ class PlanLoop(Cruising):
         streamed target is judged against (the planner worker plans on the same version)."""
         return self.world.obstacles
 
-    def _fuse(self) -> bool:
+    async def _fuse(self) -> bool:
         """Fuse the readings that arrived into :attr:`world` (nothing without sensing); True when
         the world changed. Readings taken while the position is not trusted are dropped: they
-        would be placed from a wrong pose."""
+        would be placed from a wrong pose. The grid work runs in a worker thread (numpy releases
+        the interpreter), so the setpoint stream and the telemetry keep their rate while a large
+        batch is fused; the readings are placed, and the world updated, here on the loop."""
         if self.sensing is None:
             return False
         v = self.vehicle
@@ -140,7 +146,10 @@ class PlanLoop(Cruising):
         if v.trust.reason(now) is not None:
             self.sensing.discard_pending()
             return False
-        changed = self.sensing.fuse(self.world, now)
+        batch = self.sensing.take(now)
+        if batch is not None:
+            await asyncio.to_thread(self.sensing.apply, batch)
+        changed = self.sensing.sync(self.world, now)
         self._fuse_s += time.perf_counter() - t0
         return changed
 
@@ -311,10 +320,10 @@ class PlanLoop(Cruising):
                 continue
             cruising = self.pace is not None
             self._fuse_s = 0.0
-            self._fuse()
+            await self._fuse()
             await self._sync_world()
             step = await self.planner.step(goal, cur, previous)
-            self._fuse()  # what arrived during the step: the re-check below sees it
+            await self._fuse()  # what arrived during the step: the re-check below sees it
             self._refresh_feed()  # where the others are now: no await from here to the stream
             if self.sensing is not None:
                 self.result.fuse_times_s.append(self._fuse_s)
@@ -416,7 +425,7 @@ class PlanLoop(Cruising):
             if self.sensing is not None:
                 if self.sensing.stale_reason(v.vehicle_time_s()) is not None:
                     return  # the planning loop holds
-                if self._fuse() and not self.step_is_clear(v.position_ne(), target):
+                if await self._fuse() and not self.step_is_clear(v.position_ne(), target):
                     # a fresh reading shows the way to the target occupied: stop here, replan
                     self.flog.write("event", event="sensed_blocked", target_ne=target)
                     v.hold_here()

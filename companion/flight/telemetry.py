@@ -33,7 +33,7 @@ from companion.geo.frames import LocalFrame
 from companion.mavlink.link import Link
 from companion.mavlink.px4_events import FAILSAFE_EVENTS
 from companion.sensing.pose import PoseHistory
-from companion.sensing.sensed_world import SENSOR_TYPES
+from companion.sensing.sensed_world import FEED_TYPES
 
 log = logging.getLogger("companion.flight.vehicle")  # the Vehicle's log records keep their name
 
@@ -125,7 +125,7 @@ class VehicleTelemetry:
         self.pose, self.sensor_sink, self.sensor_components = None, None, frozenset()
 
     def _on_message(self, m) -> None:
-        if self.sensor_sink is not None and self.target is not None and m.get_type() in SENSOR_TYPES:
+        if self.sensor_sink is not None and self.target is not None and m.get_type() in FEED_TYPES:
             # Readings from the autopilot, or from a named component of the same system (a companion
             # sending OBSTACLE_DISTANCE): a stranger on the link cannot clear what the sensors see.
             src = (m.get_srcSystem(), m.get_srcComponent())

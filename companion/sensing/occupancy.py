@@ -25,7 +25,17 @@ walls covers the cup's inside — where the vehicle may be, having flown in befo
 wall. It would find itself "inside an obstacle" with no valid step out. A union of rectangles
 follows the walls and leaves the inside free.
 
-Pure numpy; tests/sensing/test_occupancy.py checks it against shapely.
+Wide sectors (ArduPilot's 45° DISTANCE_SENSOR sectors, companion/sensing/sensed_world.py) come
+as what they are: a *disc sector* that is free up to the reading (the reading is the minimum over
+the sector, so nothing is nearer anywhere in it) and an *arc* at the reading's range on which the
+nearest hit lies somewhere. A disc marks the cells wholly inside it (``clear_stop_m`` short of the
+reading) as seen free, and drops any occupied cell there: nothing can be in it. An arc's hit
+points are placed except in cells seen free — the hit cannot be there — so a gap that was once
+seen through is never closed by a later sector's arc; when every point of an arc falls in seen
+free cells (the hit clips a cell corner the samples missed) the whole arc is kept: the safe side.
+
+Pure numpy; tests/sensing/test_occupancy.py and tests/sensing/test_sectors.py check it against
+shapely.
 """
 
 from __future__ import annotations
@@ -75,6 +85,7 @@ class OccupancyGrid:
         self.hitbox[:2], self.hitbox[2:] = np.inf, -np.inf
         self.last_hit_s = np.full((h, w), -np.inf)
         self.cleared = np.zeros((h, w), dtype=bool)  # crossed by a beam since its last hit
+        self.seen_free = np.zeros((h, w), dtype=bool)  # wholly inside a wide sector's free disc
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -94,7 +105,7 @@ class OccupancyGrid:
         nh, nw = ni1 - ni0 + 1, nj1 - nj0 + 1
         if nh * nw > self.cfg.max_cells:
             return False
-        old = (self.logodds, self.hitbox, self.last_hit_s, self.cleared)
+        old = (self.logodds, self.hitbox, self.last_hit_s, self.cleared, self.seen_free)
         oi, oj = self._i0 - ni0, self._j0 - nj0
         self._alloc(nh, nw)
         if h and w:
@@ -102,6 +113,7 @@ class OccupancyGrid:
             self.hitbox[:, oi:oi + h, oj:oj + w] = old[1]
             self.last_hit_s[oi:oi + h, oj:oj + w] = old[2]
             self.cleared[oi:oi + h, oj:oj + w] = old[3]
+            self.seen_free[oi:oi + h, oj:oj + w] = old[4]
         self._i0, self._j0 = ni0, nj0
         return True
 
@@ -123,28 +135,57 @@ class OccupancyGrid:
         return int(np.count_nonzero(self.logodds >= self.cfg.occupied_logodds))
 
     # ---- the update ------------------------------------------------------------------------
-    def update(self, origins_ne: np.ndarray, hits_ne: np.ndarray, free_ends_ne: np.ndarray, t_s: float) -> None:
+    def update(self, origins_ne: np.ndarray, hits_ne: np.ndarray, free_ends_ne: np.ndarray, t_s: float,
+               discs: np.ndarray | None = None, arcs: list[np.ndarray] | None = None) -> None:
         """One batch of readings at vehicle time ``t_s``: hit points (H, 2) and the beams that
         clear, from ``origins_ne`` (K, 2) to ``free_ends_ne`` (K, 2) (already shortened by
-        ``clear_stop_m``)."""
+        ``clear_stop_m``); wide sectors as ``discs`` (D, 5) rows (north, east, centre bearing,
+        half width (rad), free radius (m, already shortened)) and ``arcs``, each the hit points
+        of one sector's arc (see the module docstring)."""
         cfg = self.cfg
         hits = np.asarray(hits_ne, dtype=float).reshape(-1, 2)
         hits = hits[np.all(np.isfinite(hits), axis=1)]
+        discs = np.zeros((0, 5)) if discs is None else np.asarray(discs, dtype=float).reshape(-1, 5)
+        arcs = [a for a in (arcs or []) if len(a)]
+        arc_pts = np.vstack(arcs) if arcs else np.zeros((0, 2))
+        span = np.vstack([hits, arc_pts, discs[:, :2] - discs[:, 4:5], discs[:, :2] + discs[:, 4:5]])
+        if len(span):
+            lo, hi = self.cells_of(span).min(axis=0), self.cells_of(span).max(axis=0)
+            self._ensure(int(lo[0]), int(lo[1]), int(hi[0]), int(hi[1]))
+        lo_flat = self.logodds.reshape(-1)
+        thr = cfg.occupied_logodds
+        changed = False
+        certain = len(hits)  # narrow beams' hits: a hit cell is not free, whatever was seen before
+        if len(discs):
+            seen = self._disc_cells(discs)
+            self.seen_free.reshape(-1)[seen] = True
+            occ = seen[lo_flat[seen] >= thr]
+            lo_flat[seen] = 0.0
+            changed |= self._drop(occ)
+        if arcs:
+            free = self.seen_free.reshape(-1)
+            kept = []
+            for a in arcs:
+                ij = self.cells_of(a)
+                inside = self._inside(ij)
+                ok = np.ones(len(a), dtype=bool)
+                loc = ij[inside] - (self._i0, self._j0)
+                ok[inside] = ~free[loc[:, 0] * self.shape[1] + loc[:, 1]]
+                kept.append(a[ok] if ok.any() else a)  # all in seen-free cells: keep it all
+            hits = np.vstack([hits] + kept)
         hit_ij = self.cells_of(hits)
         if len(hit_ij):
-            lo, hi = hit_ij.min(axis=0), hit_ij.max(axis=0)
-            if not self._ensure(int(lo[0]), int(lo[1]), int(hi[0]), int(hi[1])):
-                keep = self._inside(hit_ij)
-                self.dropped_hits += int(len(hits) - keep.sum())
-                hits, hit_ij = hits[keep], hit_ij[keep]
+            keep = self._inside(hit_ij)
+            self.dropped_hits += int(len(hits) - keep.sum())
+            hits, hit_ij = hits[keep], hit_ij[keep]
+            certain = min(certain, int(keep[:certain].sum()))
         h, w = self.shape
-        thr = cfg.occupied_logodds
         hit_flat = np.unique((hit_ij[:, 0] - self._i0) * w + (hit_ij[:, 1] - self._j0)) if len(hit_ij) else np.zeros(0, np.int64)
+        if certain:
+            self.seen_free.reshape(-1)[(hit_ij[:certain, 0] - self._i0) * w + (hit_ij[:certain, 1] - self._j0)] = False
         free_flat = self._beam_cells(np.asarray(origins_ne, dtype=float).reshape(-1, 2),
                                      np.asarray(free_ends_ne, dtype=float).reshape(-1, 2))
         free_flat = np.setdiff1d(free_flat, hit_flat, assume_unique=True)
-        lo_flat = self.logodds.reshape(-1)
-        changed = False
         if len(free_flat):
             was = lo_flat[free_flat] >= thr
             lo_flat[free_flat] = np.maximum(lo_flat[free_flat] - cfg.free_logodds, 0.0)
@@ -171,6 +212,56 @@ class OccupancyGrid:
             changed |= self._drop(gone)
         if changed:
             self.version += 1
+
+    def _disc_cells(self, discs: np.ndarray) -> np.ndarray:
+        """Flat indices (unique) of the grid cells wholly inside the disc sectors ``discs`` (D, 5),
+        or inside the union of two that abut (a scan's neighbouring sectors from one origin: a
+        cell on their common edge is in neither alone): the cell's centre within the radius (the
+        smaller of the two) less half its diagonal, and its bearing inside the sector by the angle
+        that half diagonal subtends. All discs at once, each over the same square window of cells
+        around its origin."""
+        c = self.cell_m
+        hd = c * math.sqrt(0.5)
+        h, w = self.shape
+        discs = np.unique(discs[discs[:, 4] > hd], axis=0)
+        if not len(discs) or not (h and w):
+            return np.zeros(0, dtype=np.int64)
+        half_cells = int(math.ceil(float(discs[:, 4].max()) / c)) + 1
+        k = np.arange(-half_cells, half_cells + 1)
+        # the sectors of one scan share their origin: distances and bearings once per origin
+        origins, which = np.unique(discs[:, :2], axis=0, return_inverse=True)
+        which = which.reshape(-1)
+        ci = np.floor(origins[:, 0] / c).astype(np.int64)  # (U,) the origin's cell
+        cj = np.floor(origins[:, 1] / c).astype(np.int64)
+        gi = ci[:, None] + k[None, :]                      # (U, S) global rows / columns of the window
+        gj = cj[:, None] + k[None, :]
+        dn = ((gi + 0.5) * c - origins[:, 0:1])[:, :, None]  # (U, S, 1)
+        de = ((gj + 0.5) * c - origins[:, 1:2])[:, None, :]  # (U, 1, S)
+        dist = np.hypot(dn, de)
+        bearing = np.arctan2(de, dn)
+        pad = np.arcsin(np.minimum(hd / np.maximum(dist, hd), 1.0))
+        far = dist + hd
+        near = dist <= hd
+        # (origin, centre bearing, half width, radius) of every disc and of every abutting pair's union
+        rows = [(int(u), mid, half, rad) for u, mid, half, rad in
+                zip(which.tolist(), discs[:, 2].tolist(), discs[:, 3].tolist(), discs[:, 4].tolist())]
+        for u in range(len(origins)):
+            mine = np.flatnonzero(which == u)
+            for p, q in ((p, q) for p in mine.tolist() for q in mine.tolist()):
+                dq = _wrap(float(discs[q, 2] - discs[p, 2]))  # q counter-clockwise of p, edge to edge
+                if dq > 0 and abs(dq - discs[p, 3] - discs[q, 3]) < 1e-6:
+                    lo = float(discs[p, 2] - discs[p, 3])
+                    half = float(discs[p, 3] + discs[q, 3])
+                    rows.append((u, lo + half, half, float(min(discs[p, 4], discs[q, 4]))))
+        ok = np.zeros((len(rows),) + dist.shape[1:], dtype=bool)
+        for n, (u, mid, half, rad) in enumerate(rows):
+            off = np.abs((bearing[u] - mid + math.pi) % (2 * math.pi) - math.pi)
+            ok[n] = (far[u] <= rad) & (off + pad[u] <= half) & ~near[u]
+        d, a, b = np.nonzero(ok)
+        org = np.array([r[0] for r in rows], dtype=np.int64)[d]
+        li, lj = gi[org, a] - self._i0, gj[org, b] - self._j0
+        inside = (li >= 0) & (li < h) & (lj >= 0) & (lj < w)
+        return np.unique(li[inside] * w + lj[inside])
 
     def _inside(self, ij: np.ndarray) -> np.ndarray:
         h, w = self.shape
@@ -305,3 +396,8 @@ def components(rects: tuple[CellRect, ...]) -> int:
         if np.array_equal(new, label):
             return len(np.unique(label))
         label = new
+
+
+def _wrap(a: float) -> float:
+    """An angle (rad) in [-pi, pi)."""
+    return (a + math.pi) % (2 * math.pi) - math.pi

@@ -25,6 +25,7 @@ pytestmark = [pytest.mark.timeout(150), pytest.mark.slow]
 SPEEDUP = 10.0
 MARGIN_M = 2.0
 GOAL_NE = (60.0, 0.0)
+SENSOR_RANGE_M = 12.0  # the mock's proximity range (VehicleConfig.sensor_range_m's default)
 WALL = (30.0, -12.0, 33.0, 12.0)  # north 30–33 m, east ±12 m: across the straight route, in no fence file
 
 
@@ -58,9 +59,17 @@ async def test_a_flight_through_an_unmapped_wall_arrives_without_a_collision(dia
     assert np.hypot(*(track[-1] - np.array(GOAL_NE))) < 2.0
     assert result.sensing and result.obstacles_discovered >= 1 and result.sensor_readings > 100
     assert "sensed" in result.summary() and "obstacles from" in result.summary()["sensed"]
-    # what was fused lies on the wall (within a cell and the pad), and nothing was fused elsewhere
     fused = [o.shape.to_shapely() for o in runner.world.dynamic if o.source == "sensor"]
-    assert fused and all(f.within(wall.buffer(1.0)) for f in fused)
+    assert fused and shapely.Point(WALL[0], 0.0).within(shapely.union_all(fused).buffer(1.0))  # the face met
+    if dialect == "px4":
+        # OBSTACLE_DISTANCE's 5° beams: what was fused lies on the wall (within a cell and the pad)
+        assert all(f.within(wall.buffer(1.0)) for f in fused)
+    else:
+        # ArduPilot's 45° sectors: a reading is the nearest hit somewhere on its arc, so a fused box
+        # lies within the arc's chord (2 R sin 22.5°) of the wall, never on the way the vehicle flew
+        chord = 2 * SENSOR_RANGE_M * np.sin(np.radians(22.5))
+        assert all(f.within(wall.buffer(chord + 1.0)) for f in fused)
+        assert min(f.distance(shapely.LineString(track)) for f in fused) > MARGIN_M - FLIGHT_TRACKING_BUDGET_M - 0.5
     assert runner.planner.world_version == runner.world.version
 
 
@@ -91,8 +100,10 @@ async def test_a_sensor_stream_that_never_comes_back_exits_11():
 
 
 async def test_same_seed_same_flight():
+    # PX4's 72-beam OBSTACLE_DISTANCE: ArduPilot's 8 sectors place each reading over a 45° arc,
+    # which makes the wall's near end look longer (the arcs test above)
     wall = (30.0, -6.0, 33.0, 18.0)  # shorter round the west end: a wall with no tie to break
-    runs = [await _fly("ardupilot", _mission(), seed=5, unmapped=(wall,)) for _ in range(2)]
+    runs = [await _fly("px4", _mission(), seed=5, unmapped=(wall,)) for _ in range(2)]
     (a, ca, ta, ra), (b, cb, tb, rb) = runs
     assert a.exit_code == b.exit_code == EXIT_OK and ca == cb == 0
     assert a.obstacles_discovered == b.obstacles_discovered

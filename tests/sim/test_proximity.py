@@ -87,13 +87,18 @@ def test_messages_of_a_scan_follow_the_mavlink_fields():
     assert od.min_distance == 20 and od.max_distance == 1200 and od.time_usec == 2_500_000
     assert od.distances[27] == 500                         # body 270°
     assert list(od.distances[36:]) == [65535] * 36        # beyond the sectors: unknown
+    # DISTANCE_SENSOR as ArduPilot's send_proximity: a sector that never saw anything is not sent
     ds = sensor.distance_sensors(mav, scan)
-    assert [m.orientation for m in ds] == list(range(8)) == [m.id for m in ds]
-    assert all(m.type == MAV.MAV_DISTANCE_SENSOR_LASER and m.time_boot_ms == 2500 for m in ds)
-    assert ds[MAV.MAV_SENSOR_ROTATION_YAW_270].current_distance == 500
-    assert all(m.current_distance == 1201 for m in ds if m.orientation != MAV.MAV_SENSOR_ROTATION_YAW_270)
-    for m in [od, *ds]:  # round trip through the codec
-        assert mav.decode(bytearray(m.pack(mav))).get_type() == m.get_type()
+    assert [m.orientation for m in ds] == [MAV.MAV_SENSOR_ROTATION_YAW_270]
+    m = ds[0]
+    assert m.id == 10 + 6 and m.current_distance == 500 and m.type == MAV.MAV_DISTANCE_SENSOR_LASER
+    assert m.time_boot_ms == 2500 and m.min_distance == 20 and m.max_distance == 1200
+    assert m.horizontal_fov == 0.0 and m.vertical_fov == 0.0 and m.covariance == 0
+    # turned away: the sector that saw the box is sent at max_distance (lost), the new one is sent
+    later = sensor.distance_sensors(mav, sensor.scan(2.6, 0.0, 0.0, 0.0))
+    assert {(x.orientation, x.id, x.current_distance) for x in later} == {(6, 16, 1200), (0, 10, 500)}
+    for x in [od, *ds]:  # round trip through the codec
+        assert mav.decode(bytearray(x.pack(mav))).get_type() == x.get_type()
 
 
 def test_nothing_in_range_is_max_plus_one():
@@ -207,6 +212,30 @@ def test_vehicle_publishes_scans_with_its_heading_and_honours_the_outage(threade
     c.drain()
     assert c.recv("OBSTACLE_DISTANCE", timeout_s=0.5) is None
     assert c.recv("DISTANCE_SENSOR") is not None
+
+
+@pytest.mark.timeout(60)
+def test_ardupilot_sends_sectors_only_and_refuses_obstacle_distance(threaded_vehicle, client_factory):
+    """ArduPilot forwards its proximity sectors as DISTANCE_SENSOR; it has no OBSTACLE_DISTANCE
+    stream (DENIED, with its text); SYS_STATUS shows the proximity sensor healthy, then failed in
+    an outage."""
+    v = threaded_vehicle(dialect="ardupilot", speedup=4.0, ideal=True, unmapped=((5.0, -1.0, 7.0, 1.0),),
+                         sensor_noise_m=0.0, sensor_outage=(8.0, 4.0))
+    c = client_factory(v.listen_address[1])
+    ds = c.recv("DISTANCE_SENSOR", cond=lambda m: m.time_boot_ms > 0)
+    assert ds.time_boot_ms < 8000, "the sensor's outage began before the test could look"
+    assert ds.orientation == 0 and ds.id == 10 and ds.current_distance == 500
+    assert c.recv("OBSTACLE_DISTANCE", timeout_s=0.5) is None
+    bit = MAV.MAV_SYS_STATUS_SENSOR_PROXIMITY
+    st = c.recv("SYS_STATUS")
+    assert st.onboard_control_sensors_present & st.onboard_control_sensors_enabled & bit
+    assert st.onboard_control_sensors_health & bit
+    assert c.command(MAV.MAV_CMD_SET_MESSAGE_INTERVAL, MAV.MAVLINK_MSG_ID_OBSTACLE_DISTANCE, 100_000) == \
+        MAV.MAV_RESULT_DENIED
+    text = c.recv("STATUSTEXT", cond=lambda m: "ap_message" in m.text)
+    assert text.text == "No ap_message for mavlink id (330)"
+    st = c.recv("SYS_STATUS", cond=lambda m: not m.onboard_control_sensors_health & bit, timeout_s=10.0)
+    assert st is not None and st.onboard_control_sensors_present & bit
 
 
 @pytest.mark.timeout(60)
