@@ -48,8 +48,11 @@ class TrackingProfile:
 # ~0.2-1 m (PX4), see tests/sim/test_realism.py.
 ARDUPILOT_TRACKING = TrackingProfile(lag_s=0.3, wander_sigma_m=0.03, wander_tau_s=4.0,
                                      ekf_h_sigma_m=0.02, ekf_h_tau_s=0.5, ekf_v_sigma_m=0.03, ekf_v_tau_s=1.0)
+# PX4's estimate: on PX4 SIH the companion's clearance figure (from the EKF's position) read
+# 0.17-0.45 m more than the truth at map #1's corners, a slowly drifting error (GPS-like), not
+# white noise: 0.2 m per axis, correlated over 8 s (../shared/notes real-autopilots-observed.md).
 PX4_TRACKING = TrackingProfile(lag_s=0.8, wander_sigma_m=0.25, wander_tau_s=3.0,
-                               ekf_h_sigma_m=0.04, ekf_h_tau_s=0.5, ekf_v_sigma_m=0.5, ekf_v_tau_s=3.0)
+                               ekf_h_sigma_m=0.2, ekf_h_tau_s=8.0, ekf_v_sigma_m=0.5, ekf_v_tau_s=3.0)
 IDEAL_TRACKING = TrackingProfile(0.0, 0.0, 1.0, 0.0, 1.0, 0.0, 1.0)
 
 

@@ -151,6 +151,8 @@ def _received(s: socket.socket) -> bool:
 
 FLY_CASES = [
     (["--upload-fences", "--fence-storage", "4"], ["--fence-storage", "5..65535 bytes"]),
+    (["--standoff", "-0.5"], ["--standoff", "[0, 10] m"]),
+    (["--standoff", "nan"], ["--standoff"]),
     (["--log", "missing/dir/f.jsonl"], ["--log", "does not exist"]),
     (["--fences", "missing.json"], ["--fences", "missing.json", "no such file"]),
     (["--mission", "missing"], ["--mission", "missing", "no such file"]),

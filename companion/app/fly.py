@@ -71,6 +71,7 @@ def fly(
     speed: o.FlySpeed = None,
     step_by_step: o.StepByStep = False,
     acceptance: o.Acceptance = defaults.ACCEPTANCE_M,
+    standoff: o.Standoff = None,
     on_link_loss: o.OnLinkLoss = defaults.ON_LINK_LOSS,
     link_loss_timeout: o.LinkLossTimeout = defaults.LINK_LOSS_TIMEOUT_S,
     setpoint_frame: o.SetpointFrame = defaults.SETPOINT_FRAME,
@@ -132,6 +133,8 @@ def fly(
                                 link_loss_timeout=link_loss_timeout, ready_timeout=ready_timeout,
                                 time_scale=time_scale, stuck_retries=stuck_retries, sysid=sysid, seed=seed)
         fly_input.check_speed(speed, sensing, step_by_step)
+        if standoff is not None:
+            fly_input.check_range(standoff, "--standoff", 0.0, 10.0, lo_inclusive=True, unit="m")
         fly_input.check_fence_storage(fence_storage)
         goal_ll, goal_local = parse_pair(goal, "--goal"), parse_pair(goal_ne, "--goal-ne")
         fly_input.check_goal_latlon(goal_ll)
@@ -154,7 +157,8 @@ def fly(
             mission_cfg=mission_config(alt_m=alt, rate_hz=rate, acceptance_m=acceptance, then=then, planner=planner,
                                        seed=seed, link_loss_s=link_loss_timeout, on_link_loss=on_link_loss,
                                        stuck_retries=stuck_retries, status=not quiet, time_scale=time_scale,
-                                       speed_mps=speed, step_by_step=step_by_step, **sensing_fields),
+                                       speed_mps=speed, step_by_step=step_by_step, standoff_m=standoff,
+                                       **sensing_fields),
             signing_key=None if signing_key is None else signing_key_from_text(signing_key),
             setpoint_frame=setpoint_frame, sysid=sysid, upload_fences=upload_fences, fence_storage_b=fence_storage,
             ready_timeout_s=ready_timeout,

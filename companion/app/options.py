@@ -109,11 +109,14 @@ OverwriteLog = Annotated[bool, typer.Option(help="Replace an existing --log FILE
 Quiet = Annotated[bool, typer.Option(help="No live status line.")]
 Rate = Annotated[float, typer.Option(help="Setpoint stream rate, Hz.")]
 FlySpeed = Annotated[Optional[float], typer.Option(
-    "--speed", metavar="M/S", help="Cruise speed, m/s (0.5..30; default: the vehicle's own WPNAV_SPEED / MPC_XY_VEL_MAX). "
+    "--speed", metavar="M/S", help="Cruise speed, m/s (0.5..30; default: the vehicle's cruise setting WPNAV_SPEED / MPC_XY_CRUISE, capped by its limit). "
     "Slower near zones and in turns.")]
 StepByStep = Annotated[bool, typer.Option(
     help="Stop at every planning step (the flight before continuous flight; for comparison).")]
 Acceptance = Annotated[float, typer.Option(help="Acceptance radius for a setpoint, metres.")]
+Standoff = Annotated[Optional[float], typer.Option(
+    "--standoff", metavar="M", help="Keep this many metres more than --margin from every zone, for the autopilot's own "
+    "position hold (0..10; default: PX4 0.6, ArduPilot 0; docs/usage.md).")]
 OnLinkLoss = Annotated[str, typer.Option(help="When the vehicle's heartbeat returns after a loss: resume or abort.")]
 LinkLossTimeout = Annotated[float, typer.Option(
     help="Seconds without a vehicle heartbeat before the link counts as lost.")]

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
@@ -26,6 +26,7 @@ from companion.flight.flightlog import FlightLog
 from companion.flight.gcs import GcsReporter
 from companion.flight.mission import MissionConfig, MissionResult, MissionRunner
 from companion.flight.planner_worker import PlannerPool
+from companion.flight.standoff import standoff_for
 from companion.flight.vehicle import Vehicle
 from companion.flight.world_feed import WorldFeed
 from companion.geo.fences import FenceSet
@@ -232,6 +233,11 @@ async def fly_async(opts: FlyOptions, fences: FenceSet | None = None, on_ready: 
                     await vehicle.wait_ready(opts.ready_timeout_s, rate_hz=max(opts.mission_cfg.rate_hz, 10.0))
                 except FlightError as err:
                     return ended(err, link if vehicle.state.heartbeats else None)
+                # the autopilot's own position hold: PX4 strays more than the tracking budget
+                standoff = standoff_for(vehicle.dialect.is_px4, opts.mission_cfg.standoff_m)
+                opts = replace(opts, mission_cfg=opts.mission_cfg.with_standoff(standoff))
+                flog.write("event", event="standoff", margin_m=opts.mission_cfg.user_margin_m, standoff_m=standoff,
+                           dialect=vehicle.dialect.name)
                 frame = _frame(vehicle)
                 flog.write("event", event="origin", source=vehicle.origin_source,
                            origin=[frame.lat_deg, frame.lon_deg, frame.alt_m],

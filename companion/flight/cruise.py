@@ -48,7 +48,8 @@ class CruiseConfig:
     """How a continuous flight sets its pace (m, s, m/s).
 
     ``speed_mps``: the cruise speed asked for (``--speed``; MAV_CMD_DO_CHANGE_SPEED); None = the
-    vehicle's own (WPNAV_SPEED / MPC_XY_VEL_MAX, read back). ``accel_mps2``: None = the vehicle's
+    vehicle's cruise setting (WPNAV_SPEED / MPC_XY_CRUISE, read back, capped by its limit).
+    ``accel_mps2``: None = the vehicle's
     (WPNAV_ACCEL / MPC_ACC_HOR). ``position_gain``: the autopilot's horizontal position P gain
     (PSC_POSXY_P, MPC_XY_P ≈ 1/s). ``tracking_lag_s``: its velocity-response lag, for the turn rule;
     None = the autopilot's (:data:`TRACKING_LAG_S`).

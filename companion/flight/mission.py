@@ -213,6 +213,7 @@ class MissionRunner(PlanLoop):
         st = v.stream_stats()
         r.setpoints_sent, r.setpoint_rate_hz = st.sent, st.rate_hz
         r.max_stream_gap_s = v.max_stream_gap_s
+        r.margin_m, r.standoff_m = self.cfg.user_margin_m, self.cfg.applied_standoff_m or 0.0
         if v.stream_intervals_s:
             q50, q99 = np.percentile(np.asarray(v.stream_intervals_s), [50, 99]) * 1e3
             r.setpoint_interval_ms = (float(q50), float(q99))

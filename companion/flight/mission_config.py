@@ -54,6 +54,26 @@ class MissionConfig:
     #: (None: the vehicle's own) or, with ``continuous=False``, a stop at every planning step.
     #: Continuous flight applies without sensors and without a fleet (those plan step by step).
     cruise: CruiseConfig = field(default_factory=CruiseConfig)
+    #: Metres farther than the margin the planner keeps from every zone for the autopilot's own
+    #: position hold (companion/flight/standoff.py): None = the autopilot's (PX4 0.6, ArduPilot 0).
+    standoff_m: float | None = None
+    #: The standoff applied to ``planner.margin_m`` (:meth:`with_standoff`); None until then.
+    applied_standoff_m: float | None = None
+
+    def with_standoff(self, standoff_m: float) -> MissionConfig:
+        """This config with ``standoff_m`` added to the planner's margin (once: a config that has
+        one keeps it)."""
+        if self.applied_standoff_m is not None:
+            return self
+        from dataclasses import replace
+
+        return replace(self, planner=replace(self.planner, margin_m=self.planner.margin_m + standoff_m),
+                       applied_standoff_m=float(standoff_m))
+
+    @property
+    def user_margin_m(self) -> float:
+        """The margin asked for (``--margin``), without the standoff."""
+        return self.planner.margin_m - (self.applied_standoff_m or 0.0)
 
     @property
     def margin_m(self) -> float:
@@ -61,6 +81,10 @@ class MissionConfig:
         return self.planner.margin_m
 
     def __post_init__(self) -> None:
+        from companion.flight.standoff import MAX_STANDOFF_M
+
+        if self.standoff_m is not None and not (math.isfinite(self.standoff_m) and 0 <= self.standoff_m <= MAX_STANDOFF_M):
+            raise ValueError(f"standoff must be 0..{MAX_STANDOFF_M:g} m, got {self.standoff_m!r}")
         if not (math.isfinite(self.alt_m) and self.alt_m > 0):
             raise ValueError(f"altitude must be > 0 m, got {self.alt_m!r}")
         if not (math.isfinite(self.rate_hz) and self.rate_hz > 2.0):

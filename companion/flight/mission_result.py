@@ -37,6 +37,9 @@ class MissionResult:
     link_counters: dict = field(default_factory=dict)
     time_scale: float = 1.0
     max_stream_gap_s: float = 0.0
+    #: The margin asked for and the standoff kept beyond it (companion/flight/standoff.py), m.
+    margin_m: float = float("nan")
+    standoff_m: float = 0.0
     #: the legs (takeoff done → last goal reached), vehicle s, and the mean ground speed over them
     #: (measured track length / that time), m/s; NaN when the legs did not end at the goal
     takeoff_to_arrival_s: float = float("nan")
@@ -110,6 +113,8 @@ class MissionResult:
             **({"flight_time_vehicle_s": round(self.flight_time_s * self.time_scale, 1)} if self.time_scale != 1.0 else {}),
             "takeoff_to_arrival_s": round(self.takeoff_to_arrival_s, 1), "mean_speed_mps": round(self.mean_speed_mps, 2),
             "min_clearance_m": round(self.min_clearance_m, 2),
+            **({"margin_m": round(self.margin_m, 2), "standoff_m": round(self.standoff_m, 2)}
+               if np.isfinite(self.margin_m) else {}),
             **({"clearance_error_m": round(self.clearance_error_m, 2),
                 "min_clearance_bound_m": round(self.min_clearance_bound_m, 2)} if np.isfinite(self.clearance_error_m) else {}),
             **({"touchdown_offset_m": round(self.touchdown_offset_m, 2)} if self.touchdown_offset_m is not None else {}),
