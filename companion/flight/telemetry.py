@@ -44,6 +44,11 @@ OUTAGE_GAP_S = 0.7
 #: What autopilots say when a link-loss failsafe fires (PX4 "Failsafe: offboard signal lost" / "no
 #: datalink", ArduPilot "GCS Failsafe"); "... Cleared" / "regained" are not matched.
 FAILSAFE_TEXT = re.compile(r"failsafe(?!.*clear)|signal lost|no datalink", re.IGNORECASE)
+#: PX4's failsafe EVENT names the action it takes ("Failsafe activated: switching to RTL",
+#: commander_failsafe_enter_generic): the mode it switched to, for the mode history — a short RTL
+#: inside a link outage shows in no HEARTBEAT and perhaps no CURRENT_MODE (0.5 Hz), only here.
+FAILSAFE_ACTION = re.compile(r"switching to (\w+)")
+FAILSAFE_ACTION_MODES = {"RTL": "AUTO.RTL", "Hold": "AUTO.LOITER", "Land": "AUTO.LAND"}
 
 
 @dataclass(slots=True)
@@ -221,7 +226,9 @@ class VehicleTelemetry:
         if self.target is not None and (vt.src_system, vt.src_component) != self.target:
             return
         if vt.source == "EVENT" and vt.event_id in FAILSAFE_EVENTS:
-            self._note_mode(None, None, "EVENT", vt.text)
+            action = FAILSAFE_ACTION.search(vt.text)
+            mode = FAILSAFE_ACTION_MODES.get(action.group(1)) if action else None
+            self._note_mode(mode, mode, "EVENT", vt.text)
         if is_breach_report(vt):
             self.last_breach_report = (vt.monotonic_s, vt.text)
         elif FAILSAFE_TEXT.search(vt.text) and not self._breach_recent(vt.monotonic_s):

@@ -119,8 +119,8 @@ async def test_px4_outage_resumes_and_is_not_a_takeover(map1, outage_s):
     # PX4's failsafe EVENT was sent inside the outage: asked for again (REQUEST_EVENT), it is in the
     # log's mode history, beside the modes CURRENT_MODE / HEARTBEAT showed
     modes = [e for e in res.flight.events if e["event"] == "autopilot_mode"]
-    assert any(e["source"] == "EVENT" and e.get("text") == "Failsafe activated: switching to RTL" for e in modes), modes
-    assert any(e["mode"] == "AUTO.RTL" for e in modes), modes
+    assert any(e["source"] == "EVENT" and e.get("text") == "Failsafe activated: switching to RTL"
+               and e["mode"] == "AUTO.RTL" for e in modes), modes  # the mode the EVENT names, when no HEARTBEAT showed it
 
 
 # each dialect once and each map once (the four combinations cost 55 s of CI for no new path)
