@@ -29,12 +29,15 @@ from companion.flight.planner_worker import PlannerPool
 from companion.flight.standoff import standoff_for
 from companion.flight.vehicle import Vehicle
 from companion.flight.world_feed import WorldFeed
+from companion.geo.autopilot_frames import Model, frame_mismatch_m
 from companion.geo.fences import FenceSet
 from companion.geo.frames import LocalFrame
 from companion.mavlink.errors import LinkError
 from companion.mavlink.link import LinkConfig, open_link
 
 log = logging.getLogger(__name__)
+#: A frame mismatch (m) worth a warning: half the tracking budget.
+FRAME_MISMATCH_WARN_M = 0.25
 
 #: The shortest wait for a COMMAND_ACK, wall seconds, whatever the time scale (issue 9).
 COMMAND_TIMEOUT_MIN_S = 0.5
@@ -233,11 +236,6 @@ async def fly_async(opts: FlyOptions, fences: FenceSet | None = None, on_ready: 
                     await vehicle.wait_ready(opts.ready_timeout_s, rate_hz=max(opts.mission_cfg.rate_hz, 10.0))
                 except FlightError as err:
                     return ended(err, link if vehicle.state.heartbeats else None)
-                # the autopilot's own position hold: PX4 strays more than the tracking budget
-                standoff = standoff_for(vehicle.dialect.is_px4, opts.mission_cfg.standoff_m)
-                opts = replace(opts, mission_cfg=opts.mission_cfg.with_standoff(standoff))
-                flog.write("event", event="standoff", margin_m=opts.mission_cfg.user_margin_m, standoff_m=standoff,
-                           dialect=vehicle.dialect.name)
                 frame = _frame(vehicle)
                 flog.write("event", event="origin", source=vehicle.origin_source,
                            origin=[frame.lat_deg, frame.lon_deg, frame.alt_m],
@@ -246,6 +244,7 @@ async def fly_async(opts: FlyOptions, fences: FenceSet | None = None, on_ready: 
                 try:
                     fs = await _fences(opts, vehicle, fences)
                     legs, alts = await _legs(opts, vehicle, fs)
+                    opts = _with_standoff(opts, vehicle, fs, legs, flog)
                     if opts.dry_run:  # plan only: nothing is armed, uploaded or streamed
                         r = dry_run_plan(opts, vehicle, fs, legs, flog)
                         if on_ready:
@@ -266,6 +265,24 @@ async def fly_async(opts: FlyOptions, fences: FenceSet | None = None, on_ready: 
                 return await runner.run()
             finally:
                 vehicle.close()
+
+
+def _with_standoff(opts: FlyOptions, vehicle: Vehicle, fs: FenceSet, legs: np.ndarray, flog: FlightLog) -> FlyOptions:
+    """The flight's standoff beyond the margin (companion/flight/standoff.py): the autopilot's
+    position hold (``--standoff``, else its dialect's) plus how far its own local frame puts the
+    farthest zone, leg or the vehicle from where WGS-84 does (companion/geo/autopilot_frames.py)."""
+    model: Model = "px4" if vehicle.dialect.is_px4 else "ardupilot"
+    x0, y0, x1, y1 = fs.extent()
+    pts = np.vstack([np.array([[x0, y0], [x0, y1], [x1, y0], [x1, y1]]), np.asarray(legs, dtype=float).reshape(-1, 2),
+                     np.asarray(vehicle.position_ne(), dtype=float).reshape(1, 2)])
+    frame_m = round(frame_mismatch_m(pts, _frame(vehicle).lat_deg, model), 2)
+    hold_m = standoff_for(vehicle.dialect.is_px4, opts.mission_cfg.standoff_m)
+    if frame_m > FRAME_MISMATCH_WARN_M:
+        log.warning("the autopilot's local frame and WGS-84 differ by up to %.2f m this far from its origin: "
+                    "the flight keeps that much more from every zone", frame_m)
+    flog.write("event", event="standoff", margin_m=opts.mission_cfg.user_margin_m, standoff_m=hold_m + frame_m,
+               position_hold_m=hold_m, frame_mismatch_m=frame_m, dialect=vehicle.dialect.name)
+    return replace(opts, mission_cfg=opts.mission_cfg.with_standoff(hold_m + frame_m))
 
 
 @dataclass(slots=True)

@@ -91,8 +91,11 @@ async def test_fly_map1_to_the_goal_and_land(map1, dialect, tmp_path):
     assert sm["min_clearance_m"] == pytest.approx(raw_distance_m(res.flight.track_ne, map1, res.home), abs=0.01)
     assert sm["takeoff_to_arrival_s"] > 0
     assert 0 < sm["mean_speed_mps"] <= 1.05 * 5.0  # the mock's default WPNAV_SPEED / MPC_XY_CRUISE
-    # PX4 strays more than the budget: its flight keeps a standoff beyond the margin asked for
-    assert sm["margin_m"] == MARGIN_M and sm["standoff_m"] == (0.6 if dialect == "px4" else 0.0)
+    # beyond the margin asked for: PX4's position hold (0.6 m) and, on both, how far the autopilot's
+    # own local frame (a sphere) puts map #1's farthest corner from where WGS-84 does (0.2-0.3 m)
+    assert sm["margin_m"] == MARGIN_M
+    hold = 0.6 if dialect == "px4" else 0.0
+    assert hold + 0.15 <= sm["standoff_m"] <= hold + 0.35
     # the companion's figure is its estimate's: the truth is no nearer than it less the vehicle's stated error
     assert sm["clearance_error_m"] > 0
     assert raw_distance_m(res.track_ne, map1, res.home) >= sm["min_clearance_bound_m"] - 0.01
