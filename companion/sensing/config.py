@@ -23,6 +23,9 @@ class SensorConfig:
       dropped (cells out of view are kept: not seen never means gone);
     - ``pad_m``: each fused rectangle is the bounding box of its hit points grown by this (range
       noise) and snapped outward to a ``pad_m`` grid, so noise alone rarely changes a shape;
+    - ``max_range_m``: readings are used up to this range; a farther one only clears up to it
+      (ArduPilot SITL's proximity reports up to 200 m: its 45° arcs would be 150 m wide and the
+      grid would grow to hold them; the planner looks a region, 10 m, ahead);
     - ``clear_stop_m``: a beam clears the cells it passes through up to this short of its hit
       (a beam grazing a wall crosses the wall's own cells just before it hits);
     - ``clear_tol_m``: a beam clears a cell only where it crosses the box of the cell's hit points
@@ -56,6 +59,7 @@ class SensorConfig:
     occupied_logodds: float = 0.5
     dilate: bool = True
     spread_deg: float = 10.0
+    max_range_m: float = 25.0
     pose_gap_s: float = 0.5
     components: tuple[int, ...] = ()
     log_every: int = 5
@@ -64,7 +68,7 @@ class SensorConfig:
 
     def __post_init__(self) -> None:
         positive = ("stale_s", "give_up_s", "cell_m", "forget_s", "pad_m", "hit_logodds", "free_logodds",
-                    "max_logodds", "occupied_logodds", "spread_deg", "pose_gap_s")
+                    "max_logodds", "occupied_logodds", "spread_deg", "pose_gap_s", "max_range_m")
         for name in positive:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v > 0):

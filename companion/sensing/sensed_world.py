@@ -203,7 +203,10 @@ class SensorFeed:
         north, east, yaw = pose
         origin = np.array([north, east])
         ang = b.angles_rad + (yaw if b.body else 0.0)
-        r = b.ranges_m
+        # beyond max_range_m a beam only clears up to it: its hit is far from anything the planner
+        # looks at, and a 45° arc at ArduPilot SITL's 200 m would be 150 m wide
+        r = np.minimum(b.ranges_m, self.cfg.max_range_m)
+        hit = b.hit & (b.ranges_m <= self.cfg.max_range_m)
         wide = b.widths_rad > math.radians(self.cfg.spread_deg)
         narrow = ~wide
         u = np.column_stack([np.cos(ang[narrow]), np.sin(ang[narrow])])
@@ -211,12 +214,12 @@ class SensorFeed:
         stop = np.maximum(rn - self.cfg.clear_stop_m, 0.0)
         out.origins.append(np.repeat(origin[None], len(rn), axis=0))
         out.ends.append(origin + u * stop[:, None])
-        hit_n = b.hit[narrow]
+        hit_n = hit[narrow]
         hits = [origin + u[hit_n] * rn[hit_n, None]]
         for k in np.flatnonzero(wide):
             half = b.widths_rad[k] / 2
             out.discs.append(np.array([[north, east, ang[k], half, max(r[k] - self.cfg.clear_stop_m, 0.0)]]))
-            if b.hit[k]:
+            if hit[k]:
                 n = max(2, int(math.ceil(r[k] * b.widths_rad[k] / (self.cfg.cell_m / 2))) + 1)
                 a = ang[k] + np.linspace(-half, half, n)
                 arc = origin + r[k] * np.column_stack([np.cos(a), np.sin(a)])

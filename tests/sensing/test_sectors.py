@@ -119,3 +119,36 @@ def test_take_apply_sync_in_a_worker_thread_is_fuse():
     assert threading.get_ident() not in threads
     assert sorted(o.shape.data.tolist() for o in a.dynamic) == sorted(o.shape.data.tolist() for o in b.dynamic)
     assert a.dynamic
+
+
+def _sitl_sector(orientation: int, cm: int, t_s: float):
+    """ArduPilot SITL's proximity sector: min 0, max 200 m (AP_Proximity_SITL)."""
+    from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+    from tests.sensing.scenes import _roundtrip
+
+    return _roundtrip(mav2.MAVLink_distance_sensor_message(int(t_s * 1e3), 0, 20000, cm, mav2.MAV_DISTANCE_SENSOR_LASER,
+                                                           10 + orientation, orientation, 0))
+
+
+def test_a_far_reading_clears_to_the_range_limit_and_places_nothing():
+    # ArduPilot SITL reports up to 200 m: a 45° arc at 150 m would be 115 m wide, and the grid
+    # would grow to hold it; beyond max_range_m the sector only clears
+    feed, world = SensorFeed(CFG), _world()
+    for k in range(10):
+        t = 0.1 * k
+        feed.pose.add_position(t, 0.0, 0.0)
+        feed.pose.add_yaw(t, 0.0)
+        feed.on_message(_sitl_sector(0, 15000, t), t)       # forward: something 150 m away
+        feed.on_message(_sitl_sector(2, 800, t), t)         # east: 8 m
+        for o in (1, 3, 4, 5, 6, 7):
+            feed.on_message(_sitl_sector(o, 20000, t), t)   # nothing within 200 m
+        feed.fuse(world, t)
+    fused = _fused(world)
+    assert fused.buffer(0.03).covers(shapely.Point(0.0, 8.0))          # the near one is there
+    assert fused.bounds[2] < CFG.max_range_m and fused.bounds[3] < CFG.max_range_m
+    from companion.sensing.occupancy import GROW_CELLS
+
+    side = 2 * (CFG.max_range_m + GROW_CELLS * CFG.cell_m) + 2 * CFG.cell_m  # the range, and the grid's growth step
+    h, w = feed.grid.shape
+    assert h * CFG.cell_m <= side and w * CFG.cell_m <= side
