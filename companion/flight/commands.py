@@ -36,7 +36,7 @@ from companion.mavlink.errors import LinkError
 from companion.mavlink.link import LinkConfig, open_link
 
 log = logging.getLogger(__name__)
-#: A frame mismatch (m) worth a warning: half the tracking budget.
+#: A frame mismatch (m) worth a line in the log: half the tracking budget.
 FRAME_MISMATCH_WARN_M = 0.25
 
 #: The shortest wait for a COMMAND_ACK, wall seconds, whatever the time scale (issue 9).
@@ -277,9 +277,9 @@ def _with_standoff(opts: FlyOptions, vehicle: Vehicle, fs: FenceSet, legs: np.nd
                      np.asarray(vehicle.position_ne(), dtype=float).reshape(1, 2)])
     frame_m = round(frame_mismatch_m(pts, _frame(vehicle).lat_deg, model), 2)
     hold_m = standoff_for(vehicle.dialect.is_px4, opts.mission_cfg.standoff_m)
-    if frame_m > FRAME_MISMATCH_WARN_M:
-        log.warning("the autopilot's local frame and WGS-84 differ by up to %.2f m this far from its origin: "
-                    "the flight keeps that much more from every zone", frame_m)
+    if frame_m > FRAME_MISMATCH_WARN_M:  # info: a bad-input refusal that may follow stays one line
+        log.info("the autopilot's local frame and WGS-84 differ by up to %.2f m this far from its origin: "
+                 "the flight keeps that much more from every zone", frame_m)
     flog.write("event", event="standoff", margin_m=opts.mission_cfg.user_margin_m, standoff_m=hold_m + frame_m,
                position_hold_m=hold_m, frame_mismatch_m=frame_m, dialect=vehicle.dialect.name)
     return replace(opts, mission_cfg=opts.mission_cfg.with_standoff(hold_m + frame_m))
