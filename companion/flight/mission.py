@@ -230,7 +230,8 @@ class MissionRunner(PlanLoop):
             # Judged by the vehicle's truth: never success after a breach (Ctrl-C keeps its 130).
             r.reason = (f"{r.reason}; " if r.reason else "") + (
                 f"ZONE BREACH: {r.breaches} breach(es) (vehicle FENCE_STATUS {self.breach.fence_status_count}, "
-                f"STATUSTEXT {self.breach.statustext_count}, measured track {self.breach.track_count})")
+                f"vehicle reports {self.breach.statustext_count}, measured track {self.breach.track_count})"
+                + (f': the vehicle said "{self.breach.texts[0]}"' if self.breach.texts else ""))
             if r.exit_code != EXIT_INTERRUPTED:
                 r.exit_code = EXIT_BREACH
             self._event("breach", **self.breach.summary(), texts=self.breach.texts[:5])

@@ -100,6 +100,19 @@ async def test_px4_geofence_breach_is_counted_and_its_hold_is_the_autopilots_geo
     assert res.flight.summary()["verdict"] == "BREACH"
 
 
+async def test_px4_geofence_warning_only_still_names_the_breach(map1, tmp_path):
+    """GF_ACTION 1 (warn): PX4 reports check_gf_violation_custom_gf and flies on; the flight
+    reaches its goal, exits 8 and its reason quotes what the vehicle said (as on PX4 SITL)."""
+    empty = tmp_path / "empty.json"
+    empty.write_text(json.dumps({"frame": "local_ned", "bounds": [-50, -50, 150, 150], "obstacles": []}),
+                     encoding="utf-8")
+    res = await run_demo(map1, "px4", speedup("px4"), mission_cfg=cfg("px4"), fly_overrides={"fences": str(empty)},
+                         vehicle_overrides={"params": {"GF_ACTION": 1}})
+    assert res.breaches > 0 and res.flight.reached
+    assert res.flight.exit_code == EXIT_BREACH, res.flight.reason
+    assert 'the vehicle said "Geofence violation: approaching or outside geofence"' in res.flight.reason, res.flight.reason
+
+
 @pytest.mark.parametrize("outage_s", [2.5, 4.5])
 async def test_px4_outage_resumes_and_is_not_a_takeover(map1, outage_s):
     """2.5 s: shorter than the link-loss timeout, long enough for PX4's offboard-loss RTL (≈ 1.95 s) —
