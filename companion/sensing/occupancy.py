@@ -253,15 +253,17 @@ class OccupancyGrid:
                     lo = float(discs[p, 2] - discs[p, 3])
                     half = float(discs[p, 3] + discs[q, 3])
                     rows.append((u, lo + half, half, float(min(discs[p, 4], discs[q, 4]))))
-        ok = np.zeros((len(rows),) + dist.shape[1:], dtype=bool)
-        for n, (u, mid, half, rad) in enumerate(rows):
-            off = np.abs((bearing[u] - mid + math.pi) % (2 * math.pi) - math.pi)
-            ok[n] = (far[u] <= rad) & (off + pad[u] <= half) & ~near[u]
-        d, a, b = np.nonzero(ok)
-        org = np.array([r[0] for r in rows], dtype=np.int64)[d]
-        li, lj = gi[org, a] - self._i0, gj[org, b] - self._j0
-        inside = (li >= 0) & (li < h) & (lj >= 0) & (lj < w)
-        return np.unique(li[inside] * w + lj[inside])
+        found = []
+        for u, mid, half, rad in rows:  # each row over the part of the window its radius reaches
+            m = min(half_cells, int(math.ceil(rad / c)) + 1)
+            win = slice(half_cells - m, half_cells + m + 1)
+            off = np.abs((bearing[u, win, win] - mid + math.pi) % (2 * math.pi) - math.pi)
+            a, b = np.nonzero((far[u, win, win] <= rad) & (off + pad[u, win, win] <= half) & ~near[u, win, win])
+            a, b = a + (half_cells - m), b + (half_cells - m)
+            li, lj = gi[u, a] - self._i0, gj[u, b] - self._j0
+            inside = (li >= 0) & (li < h) & (lj >= 0) & (lj < w)
+            found.append(li[inside] * w + lj[inside])
+        return np.unique(np.concatenate(found)) if found else np.zeros(0, dtype=np.int64)
 
     def _inside(self, ij: np.ndarray) -> np.ndarray:
         h, w = self.shape
