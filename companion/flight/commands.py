@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import math
 from dataclasses import dataclass, field, replace
 from typing import Callable
 
@@ -275,7 +276,7 @@ def _with_standoff(opts: FlyOptions, vehicle: Vehicle, fs: FenceSet, legs: np.nd
     x0, y0, x1, y1 = fs.extent()
     pts = np.vstack([np.array([[x0, y0], [x0, y1], [x1, y0], [x1, y1]]), np.asarray(legs, dtype=float).reshape(-1, 2),
                      np.asarray(vehicle.position_ne(), dtype=float).reshape(1, 2)])
-    frame_m = round(frame_mismatch_m(pts, _frame(vehicle).lat_deg, model), 2)
+    frame_m = math.ceil(frame_mismatch_m(pts, _frame(vehicle).lat_deg, model) * 100) / 100  # up to the cm
     hold_m = standoff_for(vehicle.dialect.is_px4, opts.mission_cfg.standoff_m)
     if frame_m > FRAME_MISMATCH_WARN_M:  # info: a bad-input refusal that may follow stays one line
         log.info("the autopilot's local frame and WGS-84 differ by up to %.2f m this far from its origin: "
