@@ -19,6 +19,7 @@ from companion.flight.mission import FLIGHT_TRACKING_BUDGET_M, MissionConfig
 from companion.planning.config import PlannerConfig
 from companion.sensing import SensorConfig
 from sim import MockVehicle, VehicleConfig
+from sim.tracking import PX4_TRACKING
 
 pytestmark = [pytest.mark.timeout(150), pytest.mark.slow]
 
@@ -62,8 +63,10 @@ async def test_a_flight_through_an_unmapped_wall_arrives_without_a_collision(dia
     fused = [o.shape.to_shapely() for o in runner.world.dynamic if o.source == "sensor"]
     assert fused and shapely.Point(WALL[0], 0.0).within(shapely.union_all(fused).buffer(1.0))  # the face met
     if dialect == "px4":
-        # OBSTACLE_DISTANCE's 5° beams: what was fused lies on the wall (within a cell and the pad)
-        assert all(f.within(wall.buffer(1.0)) for f in fused)
+        # OBSTACLE_DISTANCE's 5° beams: what was fused lies on the wall, within a cell, the pad and
+        # the error of the estimate it was placed from (PX4's drifts: 0.2 m per axis, 3 sigma)
+        drift = 3 * PX4_TRACKING.ekf_h_sigma_m * np.sqrt(2)
+        assert all(f.within(wall.buffer(1.0 + drift)) for f in fused)
     else:
         # ArduPilot's 45° sectors: a reading is the nearest hit somewhere on its arc, so a fused box
         # lies within the arc's chord (2 R sin 22.5°) of the wall, never on the way the vehicle flew
