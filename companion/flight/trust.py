@@ -27,6 +27,11 @@ were seen to send:
   than the vehicle's acceleration can explain (``jump_slack_m`` + ½·a·dt²). A jump keeps the
   estimate untrusted for ``settle_s``, and restarts the prediction from the new position.
 
+Every other reason, once it clears, keeps the estimate untrusted for ``settle_s`` more: the
+messages that clear it (ArduCopter's "Glitch cleared", a healthy EKF report) may come before the
+position has returned to the truth, and that sample must not be planned from or counted as a
+breach (a loopback flight counted one, 1 run in 4, on the last glitched position).
+
 Times are vehicle seconds (the caller's clock, so a sped-up mock vehicle is judged the same);
 positions are local ``(north_m, east_m)``. Pure: no I/O, no asyncio.
 """
@@ -78,10 +83,17 @@ class PositionTrust:
         self.jumps = 0
         self.last_jump_m = 0.0
         self._last: tuple[float, float, float, float, float] | None = None  # t, n, e, vn, ve
+        self._bad_at = -math.inf  # vehicle time an input last left a (non-jump) reason standing
+        self._bad = ""
 
     # ------------------------------------------------------------------ inputs
     def on_message(self, m, now_s: float) -> None:
         """Update from one autopilot message (any type; unrelated ones are ignored)."""
+        was = self._standing(now_s)
+        self._on_message(m, now_s)
+        self._note(now_s, was)
+
+    def _on_message(self, m, now_s: float) -> None:
         t = m.get_type()
         if t == "GPS_RAW_INT":
             self.fix_type = int(m.fix_type)
@@ -100,8 +112,16 @@ class PositionTrust:
             if "glitch" in text:
                 self.text_glitch_at = None if "clear" in text else now_s
 
+    def _note(self, now_s: float, was: str | None) -> None:
+        """After an input: remember when a reason other than a jump last stood — up to this input
+        when it was standing before it (the settle rule)."""
+        raw = self._standing(now_s)
+        if raw is not None or was is not None:
+            self._bad_at, self._bad = now_s, raw or was or ""
+
     def on_position(self, north_m: float, east_m: float, vn_mps: float, ve_mps: float, now_s: float) -> None:
         """A new measured position and velocity; detects jumps the vehicle cannot have flown."""
+        self._note(now_s, self._standing(now_s))
         last = self._last
         self._last = (now_s, north_m, east_m, vn_mps, ve_mps)
         if last is None:
@@ -119,6 +139,17 @@ class PositionTrust:
     # ------------------------------------------------------------------ verdict
     def reason(self, now_s: float) -> str | None:
         """Why the estimate must not be planned from now, or None when it is healthy."""
+        raw = self._standing(now_s)
+        if raw is not None:
+            return raw
+        if now_s < self.jump_until:
+            return f"position jumped {self.last_jump_m:.1f} m, more than the vehicle can fly"
+        if now_s - self._bad_at < self.cfg.settle_s:
+            return f"settling for {self.cfg.settle_s:g} s after: {self._bad}"
+        return None
+
+    def _standing(self, now_s: float) -> str | None:
+        """The reasons the inputs say now (all but the jump)."""
         if self.fix_type is not None and self.fix_type < mav2.GPS_FIX_TYPE_3D_FIX:
             return f"GPS fix lost (GPS_RAW_INT fix type {self.fix_type})"
         if self.gps_unhealthy:
@@ -129,6 +160,4 @@ class PositionTrust:
             return "estimator has no trustworthy horizontal position (ESTIMATOR_STATUS)"
         if self.text_glitch_at is not None and now_s - self.text_glitch_at < self.cfg.text_hold_s:
             return "the vehicle reported a GPS glitch (STATUSTEXT)"
-        if now_s < self.jump_until:
-            return f"position jumped {self.last_jump_m:.1f} m, more than the vehicle can fly"
         return None

@@ -42,23 +42,40 @@ def test_a_position_after_an_outage_is_not_a_jump():
 
 
 def test_gps_fix_sys_status_ekf_and_estimator_flags():
-    t = PositionTrust()
+    t = PositionTrust(TrustConfig(settle_s=1.0))
     t.on_message(mav2.MAVLink_gps_raw_int_message(0, 2, 0, 0, 0, 100, 100, 0, 0, 6), 0.0)
     assert "fix lost" in t.reason(0.0)
     t.on_message(mav2.MAVLink_gps_raw_int_message(0, 3, 0, 0, 0, 100, 100, 0, 0, 12), 0.1)
-    assert t.reason(0.1) is None
-    t.on_message(_sys_status(False), 0.2)
-    assert "SYS_STATUS" in t.reason(0.2)
-    t.on_message(_sys_status(True), 0.3)
-    assert t.reason(0.3) is None
+    assert "settling" in t.reason(0.1) and "fix lost" in t.reason(1.0)  # settle_s after it cleared
+    assert t.reason(1.2) is None
+    t.on_message(_sys_status(False), 2.0)
+    assert "SYS_STATUS" in t.reason(2.0)
+    t.on_message(_sys_status(True), 2.1)
+    assert t.reason(3.2) is None
     good = mav2.EKF_ATTITUDE | mav2.EKF_POS_HORIZ_ABS | mav2.EKF_POS_HORIZ_REL
-    t.on_message(mav2.MAVLink_ekf_status_report_message(good | mav2.EKF_GPS_GLITCHING, 0.1, 0.9, 0.1, 0.1, 0.1), 0.4)
-    assert "EKF_STATUS_REPORT" in t.reason(0.4)
-    t.on_message(mav2.MAVLink_ekf_status_report_message(good, 0.1, 0.1, 0.1, 0.1, 0.1), 0.5)
-    assert t.reason(0.5) is None
+    t.on_message(mav2.MAVLink_ekf_status_report_message(good | mav2.EKF_GPS_GLITCHING, 0.1, 0.9, 0.1, 0.1, 0.1), 4.0)
+    assert "EKF_STATUS_REPORT" in t.reason(4.0)
+    t.on_message(mav2.MAVLink_ekf_status_report_message(good, 0.1, 0.1, 0.1, 0.1, 0.1), 4.1)
+    assert t.reason(5.2) is None
     bad_est = mav2.ESTIMATOR_ATTITUDE  # no absolute horizontal position
-    t.on_message(mav2.MAVLink_estimator_status_message(0, bad_est, 0, 0, 0, 0, 0, 0, 0, 0), 0.6)
-    assert "ESTIMATOR_STATUS" in t.reason(0.6)
+    t.on_message(mav2.MAVLink_estimator_status_message(0, bad_est, 0, 0, 0, 0, 0, 0, 0, 0), 6.0)
+    assert "ESTIMATOR_STATUS" in t.reason(6.0)
+
+
+def test_the_last_glitched_position_after_the_clearing_text_is_not_trusted():
+    """The clearing messages can come before the position has returned (the mock: "Glitch cleared"
+    and a healthy EKF report, then the position jumps back 21 m): that last glitched sample, in a
+    zone, was once counted as a breach. settle_s keeps it untrusted."""
+    t = PositionTrust()
+    t.on_position(9.0, 6.0, 0.0, 0.0, 0.0)
+    t.on_message(mav2.MAVLink_statustext_message(2, b"GPS Glitch or Compass error"), 0.1)
+    t.on_position(24.0, 21.0, 0.0, 0.0, 0.2)  # glitched
+    t.on_position(24.0, 21.0, 0.0, 0.0, 10.1)  # still glitched, 10 s later (a gap: not compared)
+    t.on_message(mav2.MAVLink_statustext_message(6, b"Glitch cleared"), 10.2)
+    assert t.reason(10.25) is not None  # the glitched position is still what the vehicle reports
+    t.on_position(9.0, 6.0, 0.0, 0.0, 10.3)  # back: a jump
+    assert t.reason(13.0) is not None
+    assert t.reason(13.4) is None
 
 
 def test_glitch_statustext_until_cleared_or_expired():
@@ -66,10 +83,11 @@ def test_glitch_statustext_until_cleared_or_expired():
     t.on_message(mav2.MAVLink_statustext_message(2, b"GPS Glitch or Compass error"), 1.0)
     assert "GPS glitch" in t.reason(2.0)
     t.on_message(mav2.MAVLink_statustext_message(6, b"Glitch cleared"), 3.0)
-    assert t.reason(3.0) is None
-    t.on_message(mav2.MAVLink_statustext_message(2, b"GPS Glitch"), 4.0)
-    assert t.reason(13.9) is not None
-    assert t.reason(14.1) is None  # a lost "cleared" text does not ground the flight forever
+    assert "settling" in t.reason(3.0)  # settle_s (3 s) after the text cleared it
+    assert t.reason(6.1) is None
+    t.on_message(mav2.MAVLink_statustext_message(2, b"GPS Glitch"), 7.0)
+    assert t.reason(16.9) is not None
+    assert t.reason(17.1) is None  # a lost "cleared" text does not ground the flight forever
 
 
 def test_px4_at_rest_const_pos_mode_beside_an_absolute_position_is_trusted():
