@@ -289,8 +289,13 @@ class MissionRunner(PlanLoop):
         """From the measured track: the legs' time (vehicle s) and mean ground speed, takeoff done
         to the last goal reached, and the track's least clearance to the raw zones (the area's
         border included; metres, negative inside)."""
-        if len(r.track_ne) and self.obstacles.count + int(self.obstacles.has_inclusion):
-            raw = replace(self.obstacles, margin_m=0.0)
+        fences = self.world.fences
+        if len(r.track_ne) and self.sensing is not None and self.world.dynamic:
+            # the final sensed rectangles: conservative (they cover more than the obstacle, and one
+            # fused after the vehicle passed may cover its track), so apart from the zones' figure
+            r.min_sensed_clearance_m = float(np.min(replace(self.obstacles, margin_m=0.0).clearance(r.track_ne)))
+        if len(r.track_ne) and fences.count + int(fences.has_inclusion):
+            raw = replace(fences, margin_m=0.0)
             clear = raw.clearance(r.track_ne)
             r.min_clearance_m = float(np.min(clear))
             # the figure is the estimate's: the truth may be nearer by the error the vehicle states

@@ -39,6 +39,9 @@ class MissionResult:
     max_stream_gap_s: float = 0.0
     #: The margin asked for and the standoff kept beyond it (companion/flight/standoff.py), m.
     margin_m: float = float("nan")
+    #: With sensing: the measured track's least clearance to the final sensed rectangles (m; nan
+    #: without any). ``min_clearance_m`` is to the zones known in advance (and the area's border).
+    min_sensed_clearance_m: float = float("nan")
     standoff_m: float = 0.0
     #: the legs (takeoff done → last goal reached), vehicle s, and the mean ground speed over them
     #: (measured track length / that time), m/s; NaN when the legs did not end at the goal
@@ -113,6 +116,8 @@ class MissionResult:
             **({"flight_time_vehicle_s": round(self.flight_time_s * self.time_scale, 1)} if self.time_scale != 1.0 else {}),
             "takeoff_to_arrival_s": round(self.takeoff_to_arrival_s, 1), "mean_speed_mps": round(self.mean_speed_mps, 2),
             "min_clearance_m": round(self.min_clearance_m, 2),
+            **({"min_sensed_clearance_m": round(self.min_sensed_clearance_m, 2)}
+               if np.isfinite(self.min_sensed_clearance_m) else {}),
             **({"margin_m": round(self.margin_m, 2), "standoff_m": round(self.standoff_m, 2)}
                if np.isfinite(self.margin_m) else {}),
             **({"clearance_error_m": round(self.clearance_error_m, 2),

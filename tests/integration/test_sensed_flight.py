@@ -62,6 +62,10 @@ async def test_a_flight_through_an_unmapped_wall_arrives_without_a_collision(dia
     assert "sensed" in result.summary() and "obstacles from" in result.summary()["sensed"]
     fused = [o.shape.to_shapely() for o in runner.world.dynamic if o.source == "sensor"]
     assert fused and shapely.Point(WALL[0], 0.0).within(shapely.union_all(fused).buffer(1.0))  # the face met
+    # the summary's clearance to what was sensed stands apart from the zones' (here: none known)
+    sm = result.summary()
+    oracle = float(np.min(shapely.distance(shapely.points(result.track_ne), shapely.union_all(fused))))
+    assert sm["min_sensed_clearance_m"] == pytest.approx(oracle, abs=0.02)
     if dialect == "px4":
         # OBSTACLE_DISTANCE's 5° beams: what was fused lies on the wall, within a cell, the pad and
         # the error of the estimate it was placed from (PX4's drifts: 0.2 m per axis, 3 sigma)
