@@ -87,7 +87,10 @@ async def test_adsb_traffic_crossing_the_route_makes_the_vehicle_give_way():
 
 
 async def test_without_its_traffic_exclusion_the_same_vehicle_flies_into_the_aircraft():
-    """The negative of the test above: the vehicle's route really meets the aircraft's exclusion."""
+    """The negative of the test above: the vehicle's route really meets the aircraft's exclusion —
+    the bound the test above holds (radius − 2 m) is broken without the rule. The encounter's
+    timing follows the loopback's wall clock (issue 26): 5 m inside was too tight on a busy CI box
+    (17.7 m and 19.1 m seen against the 20 m radius)."""
     res = await run_fleet_demo(GEO / "traffic_crossing.json", speedup=SPEEDUP,
                                fleet_cfg=FleetConfig(traffic_radius_m=0.1, traffic_lookahead_s=0.0))
-    assert res.min_traffic_m[1] < FleetConfig().traffic_radius_m - 5.0
+    assert res.min_traffic_m[1] < FleetConfig().traffic_radius_m - 2.0
