@@ -44,18 +44,18 @@ from companion.flight.failsafes import guard
 from companion.flight.flightlog import zones_json
 from companion.flight.mission_config import FLIGHT_TRACKING_BUDGET_M, MissionConfig, Then, leg_altitudes
 from companion.flight.mission_result import LEFT_GROUND_M, MissionResult
+from companion.flight.plan_loop import PlanLoop
+from companion.flight.speed_setting import set_pace
 from companion.flight.vehicle import SettleRule
+from companion.geo.frames import LocalFrame
+from companion.planning.planner import check_scenario, path_length
+
+__all__ = ["FLIGHT_TRACKING_BUDGET_M", "MissionConfig", "MissionResult", "MissionRunner", "Then", "leg_altitudes"]
 
 #: Settled over the landing point: this close (m). PX4 SIH hovering in OFFBOARD wandered up to
 #: 0.62 m from its held target, and LAND descends from where it stops: 0.3 m + the wander stays
 #: within the 1 m a user expects of "land at the goal".
 SETTLE_RADIUS_M = 0.3
-from companion.flight.plan_loop import PlanLoop
-from companion.flight.speed_setting import set_pace
-from companion.geo.frames import LocalFrame
-from companion.planning.planner import check_scenario, path_length
-
-__all__ = ["FLIGHT_TRACKING_BUDGET_M", "MissionConfig", "MissionResult", "MissionRunner", "Then", "leg_altitudes"]
 
 log = logging.getLogger(__name__)
 
@@ -325,8 +325,8 @@ class MissionRunner(PlanLoop):
             raise
         self.result.returned_home = True
         self._event("home_reached", goal_ne=home)
-        return home
         self.result.reason += "; returned home around the zones"
+        return home
 
     # ---------------------------------------------------------------- side tasks
     async def _record(self) -> None:

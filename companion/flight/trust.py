@@ -121,7 +121,7 @@ class PositionTrust:
 
     def on_position(self, north_m: float, east_m: float, vn_mps: float, ve_mps: float, now_s: float) -> None:
         """A new measured position and velocity; detects jumps the vehicle cannot have flown."""
-        self._note(now_s, self._standing(now_s))
+        self._note(now_s, None)  # a position changes no flag: what stands now is what stood
         last = self._last
         self._last = (now_s, north_m, east_m, vn_mps, ve_mps)
         if last is None:

@@ -69,7 +69,6 @@ def recent_wall_s(window_s: float, time_scale: float) -> float:
 TAKEOFF_ATTEMPTS = 5
 
 
-
 def _arming_refused(exc: Exception) -> bool:
     """The vehicle answered our arm command with a refusal (it never armed)."""
     return isinstance(exc, CommandRejected) and exc.command == "MAV_CMD_COMPONENT_ARM_DISARM"
@@ -83,6 +82,7 @@ class SettleRule:
     radius_m: float = 0.3
     speed_mps: float = 0.3
     timeout_s: float = 20.0
+
 
 class Vehicle(SetpointStreamer):
     """The autopilot on the other end of ``link``. Call :meth:`wait_ready` first.

@@ -143,6 +143,7 @@ async def test_then_rtl_flies_home_around_the_zones(map1, dialect, map_name):
     res = await run_demo(path, dialect, speedup(dialect), mission_cfg=cfg(dialect, then="rtl"))
     assert res.exit_code == EXIT_OK, (res.flight.reason, names(res))
     assert res.flight.returned_home and "home_reached" in names(res)
+    assert res.flight.reason == "goal reached; returned home around the zones"
     assert res.breaches == 0
     # held over home until stopped, then LAND: it touches down there (the vehicle's frame is its home)
     assert float(np.hypot(*res.track_ne[-1])) <= 1.0
