@@ -1,0 +1,105 @@
+"""The vehicle's horizontal motion: an autopilot's position controller flying an airframe in wind.
+
+:class:`HorizontalMotion` joins the three parts of :mod:`sim.physics` for one vehicle and steps
+them at a fixed sub-step (the controllers run at 400 Hz on ArduCopter and 50–250 Hz on PX4; the
+sub-step keeps the attitude lag and the jerk shaper stable at the mock's 50 Hz physics step).
+The controller acts on the *estimated* position (truth + the estimator's error), so a GPS glitch
+or an EKF drift moves the truth, as it does on a real vehicle.
+
+:func:`motion_for` picks the controller by dialect and reads its constants from the vehicle's
+parameters, so the companion's parameter writes (WPNAV_SPEED, MPC_XY_VEL_MAX …) change the
+motion as they change a real vehicle's.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Protocol
+
+from .airframe import ARDUCOPTER_AIRFRAME, PX4_SIH_AIRFRAME, Airframe, AirframeModel
+from .position_control import (ArduCopterGains, ArduCopterPositionControl, HorizontalTarget, PX4Gains,
+                               PX4PositionControl)
+from .wind import Wind
+
+SUBSTEP_S = 0.005
+
+
+class PositionController(Protocol):
+    def reset(self, pn: float, pe: float, vn: float, ve: float, trim_n: float = 0.0, trim_e: float = 0.0) -> None: ...
+
+    def update(self, target: HorizontalTarget, pn: float, pe: float, vn: float, ve: float,
+               dt: float, target_age_s: float = 0.0) -> tuple[float, float, bool]: ...
+
+
+class HorizontalMotion:
+    """One vehicle's horizontal position and velocity under its autopilot's control. Owns its state."""
+
+    def __init__(self, controller: PositionController, airframe: AirframeModel, wind: Wind | None,
+                 dt_s: float, substep_s: float = SUBSTEP_S):
+        self.n_sub = max(1, int(round(dt_s / substep_s)))
+        self.sub_s = dt_s / self.n_sub
+        self.controller = controller
+        self.airframe = Airframe(airframe, self.sub_s)
+        self.wind = wind
+        self._flying = False
+        self.limited = False
+
+    @property
+    def tilt_rad(self) -> float:
+        return self.airframe.tilt_rad
+
+    def ground(self) -> None:
+        """On the ground (or not under horizontal control): the next flight starts afresh."""
+        self._flying = False
+        self.limited = False
+
+    def step(self, target: HorizontalTarget, pn: float, pe: float, vn: float, ve: float,
+             est_dn: float = 0.0, est_de: float = 0.0, target_age_s: float = 0.0) -> tuple[float, float, float, float]:
+        """Advance ``dt_s``: the new true (north, east, vn, ve). ``est_d*`` is the estimate's error."""
+        if not self._flying:
+            wn, we = self.wind.ne_mps if self.wind is not None else (0.0, 0.0)
+            dn, de = self.airframe.model.drag(vn - wn, ve - we)
+            # start trimmed against the air: a vehicle already flying holds its wind
+            self.controller.reset(pn + est_dn, pe + est_de, vn, ve, -dn, -de)
+            self.airframe.reset(-dn, -de)
+            self._flying = True
+        h = self.sub_s
+        limited = False
+        if self.wind is not None:
+            self.wind.advance()  # gusts move once per physics step (the Wind's own step)
+            wn, we = self.wind.ne_mps
+        else:
+            wn = we = 0.0
+        for _ in range(self.n_sub):
+            an, ae, lim = self.controller.update(target, pn + est_dn, pe + est_de, vn, ve, h, target_age_s)
+            limited = limited or lim
+            tn, te = self.airframe.step(an, ae)
+            dn, de = self.airframe.model.drag(vn - wn, ve - we)
+            acc_n, acc_e = tn + dn, te + de
+            pn += vn * h + 0.5 * acc_n * h * h
+            pe += ve * h + 0.5 * acc_e * h * h
+            vn += acc_n * h
+            ve += acc_e * h
+            target_age_s += h
+        self.limited = limited
+        return pn, pe, vn, ve
+
+
+def motion_for(dialect: str, params: Mapping[str, float], wind: Wind | None, dt_s: float) -> HorizontalMotion:
+    """The fitted horizontal motion of a dialect ("ardupilot" | "px4") with its parameters."""
+    if dialect == "px4":
+        return HorizontalMotion(PX4PositionControl(PX4Gains.from_params(params)), PX4_SIH_AIRFRAME, wind, dt_s)
+    return HorizontalMotion(ArduCopterPositionControl(ArduCopterGains.from_params(params)), ARDUCOPTER_AIRFRAME,
+                            wind, dt_s)
+
+
+def stopping_distance_m(speed_mps: float, accel_mps2: float, jerk_mps3: float) -> float:
+    """Distance a jerk- and acceleration-limited stop from ``speed_mps`` takes (m), no delay."""
+    if speed_mps <= 0.0:
+        return 0.0
+    t_j = accel_mps2 / jerk_mps3
+    if speed_mps <= accel_mps2 * t_j:  # never reaches full deceleration
+        t = 2.0 * math.sqrt(speed_mps / jerk_mps3)
+        return speed_mps * t / 2.0
+    return speed_mps * speed_mps / (2.0 * accel_mps2) + speed_mps * t_j / 2.0
