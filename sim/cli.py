@@ -25,6 +25,7 @@ from pathlib import Path
 from . import fleet_cli
 from .cli_sensors import add_sensor_options, check_obstacles, sensor_kwargs
 from .fences import FenceError, Origin, load_fence_file
+from .physics.wind import WindConfig
 from .signals import stop_on_signals, until_stopped
 from .signing import SigningStateError
 from .strict import STRICT_ENV, SimulationError
@@ -64,6 +65,13 @@ def _udp(value: str) -> tuple[str, int]:
     if not 0 <= p <= 65535:
         raise argparse.ArgumentTypeError(f"port out of range in {value!r}")
     return (host, p)
+
+
+def _wind(value: str) -> WindConfig:
+    try:
+        return WindConfig.parse(value)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("--wind ")) from None
 
 
 def _out(value: str) -> tuple[str, int] | None:
@@ -196,7 +204,9 @@ def build_parser(prog: str = "python -m sim") -> argparse.ArgumentParser:
                    help="set a parameter at boot (repeatable), e.g. --param FENCE_ENABLE=1")
     p.add_argument("--seed", type=_seed, default=0, help="seed of the fault generator (default 0)")
     p.add_argument("--ideal", action="store_true",
-                   help="track position targets exactly and report the true position (no tracking error, no EKF noise)")
+                   help="no tracking wander and no EKF noise: report the true position (the autopilot's controller stays)")
+    p.add_argument("--wind", type=_wind, default=None, metavar="SPEED,FROM_DEG[,GUST]",
+                   help="wind: m/s, the direction it blows from (degrees true), gusts (m/s, 1 sigma); e.g. 8,90")
     p.add_argument("--fence-capacity", type=_seed, default=None, metavar="N",
                    help="fence items an upload may hold (default: ardupilot its storage / 8 = 70, px4 64); "
                         "more -> MISSION_ACK NO_SPACE")
@@ -229,7 +239,7 @@ def config_from_args(ns: argparse.Namespace) -> VehicleConfig:
         loss=ns.loss, latency_ms=ns.latency, outage=ns.outage, reject_arm=ns.reject_arm,
         gps_glitch_at_s=ns.gps_glitch, signing_key=ns.signing_key, require_signing=ns.require_signing,
         seed=ns.seed, params=dict(ns.param), signing_state_path=ns.signing_state, ideal=ns.ideal,
-        fence_capacity=ns.fence_capacity, fence_storage_b=ns.fence_storage, strict=os.environ.get(STRICT_ENV) == "1", **sensor_kwargs(ns))
+        wind=ns.wind, fence_capacity=ns.fence_capacity, fence_storage_b=ns.fence_storage, strict=os.environ.get(STRICT_ENV) == "1", **sensor_kwargs(ns))
 
 
 def _value_options(parser: argparse.ArgumentParser) -> set[str]:

@@ -16,6 +16,7 @@ from .dialects import get_dialect
 from .fences import FenceError
 from .obstacles import normalised_shape, obstacles_from_shapes
 from .peers import MAX_PEERS
+from .physics.wind import WindConfig
 from .traffic import TrafficSet
 
 Address = tuple[str, int]
@@ -92,7 +93,8 @@ class VehicleConfig:
     signing_key: bytes | None = None
     require_signing: bool = False
     seed: int = 0
-    ideal: bool = False                 # exact tracking, no EKF noise (sim/tracking.py)
+    ideal: bool = False                 # no tracking wander, no EKF noise (sim/tracking.py)
+    wind: WindConfig | None = None      # mean wind and gusts (sim/physics/wind.py)
     fence_capacity: int | None = None   # fence items accepted; None = the dialect's (ArduPilot storage // 8, PX4 64)
     fence_storage_b: int = 560          # ArduPilot's fence storage, bytes (SITL copter); PX4 ignores it
     params: dict[str, float] = field(default_factory=dict, hash=False)

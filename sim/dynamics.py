@@ -4,15 +4,18 @@ State is NED metres / metres per second relative to the EKF origin; the ground i
 down = 0 (flat terrain at the origin's altitude). A command says what the controller is doing:
 hold/go to a position, track a velocity, land, or idle (motors off).
 
-`step(..., lag_s=...)` adds a first-order lag between the controller's desired horizontal
-velocity and the vehicle's: with it the position loop overshoots a stepping target and lags a
-moving one, as real multicopters do (0 = the ideal, overshoot-free controller).
+Horizontally, `step(..., motion=...)` hands the target to the autopilot's own position
+controller flying the airframe in wind (sim/physics/, fitted to recorded SITL traces); without a
+motion model the horizontal axis is the ideal, overshoot-free braking profile below.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+
+from .physics.horizontal import HorizontalMotion
+from .physics.position_control import HorizontalTarget
 
 GRAVITY_MPS2 = 9.80665
 
@@ -57,13 +60,18 @@ class Idle:
 
 @dataclass(frozen=True, slots=True)
 class GoTo:
-    """Fly to / hold a position (NED m). speed_h_mps overrides the horizontal limit if given."""
+    """Fly to / hold a position (NED m). speed_h_mps overrides the horizontal limit if given;
+    vn/ve_ff_mps is a setpoint's velocity feed-forward, t_set_s when the setpoint arrived (< 0:
+    a hold point, not a setpoint)."""
 
     north_m: float
     east_m: float
     down_m: float
     yaw_rad: float | None = None
     speed_h_mps: float | None = None
+    vn_ff_mps: float = 0.0
+    ve_ff_mps: float = 0.0
+    t_set_s: float = -1.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -106,13 +114,17 @@ def _wrap_pi(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
-def step(s: PointMass, cmd: Command, limits: Limits, dt_s: float, lag_s: float = 0.0) -> PointMass:
+def step(s: PointMass, cmd: Command, limits: Limits, dt_s: float,
+         motion: HorizontalMotion | None = None) -> PointMass:
     """Advance the state by one fixed step of `dt_s` simulated seconds under command `cmd`.
 
-    lag_s > 0 delays the horizontal velocity response (first order, time constant lag_s).
+    With ``motion`` the horizontal axis is the autopilot's position controller and airframe
+    (sim/physics); without it, the ideal braking profile.
     """
     yaw_target: float | None = None
     if isinstance(cmd, Idle):
+        if motion is not None:
+            motion.ground()
         if s.on_ground:
             return PointMass(s.north_m, s.east_m, 0.0, 0.0, 0.0, 0.0, s.yaw_rad, True)
         vd = s.vd_mps + GRAVITY_MPS2 * dt_s
@@ -153,12 +165,31 @@ def step(s: PointMass, cmd: Command, limits: Limits, dt_s: float, lag_s: float =
 
     if s.on_ground and vd_des >= 0.0:
         # Sitting on the ground, not asked to climb: no horizontal sliding.
+        if motion is not None:
+            motion.ground()
         return PointMass(s.north_m, s.east_m, 0.0, 0.0, 0.0, 0.0, s.yaw_rad, True)
 
-    if lag_s > 0.0:
-        k = min(1.0, dt_s / lag_s)
-        vn_des = s.vn_mps + (vn_des - s.vn_mps) * k
-        ve_des = s.ve_mps + (ve_des - s.ve_mps) * k
+    yaw = s.yaw_rad
+    if yaw_target is not None and math.isfinite(yaw_target):
+        err = _wrap_pi(yaw_target - yaw)
+        dyaw = limits.yaw_rate_max_rps * dt_s
+        yaw = _wrap_pi(yaw + max(-dyaw, min(dyaw, err)))
+    vd = _toward(s.vd_mps, vd_des, limits.max_accel_v_mps2 * dt_s)
+    if motion is not None:
+        if isinstance(cmd, Velocity):
+            target = HorizontalTarget(s.north_m, s.east_m, vn_des, ve_des, vmax_h, velocity_only=True)
+        elif isinstance(cmd, GoTo):
+            target = HorizontalTarget(cmd.north_m, cmd.east_m, cmd.vn_ff_mps, cmd.ve_ff_mps, vmax_h,
+                                      t_set_s=cmd.t_set_s)
+        else:  # Land: hold the point while descending
+            target = HorizontalTarget(cmd.north_m, cmd.east_m, speed_mps=vmax_h)
+        n, e, vn, ve = motion.step(target, s.north_m, s.east_m, s.vn_mps, s.ve_mps)
+        d = s.down_m + vd * dt_s
+        if d >= 0.0:
+            motion.ground()
+            return PointMass(n, e, 0.0, 0.0, 0.0, 0.0, yaw, True)
+        return PointMass(n, e, d, vn, ve, vd, yaw, False)
+
     # Horizontal acceleration limit applies to the change of the velocity vector.
     dvn, dve = vn_des - s.vn_mps, ve_des - s.ve_mps
     dv = math.hypot(dvn, dve)
@@ -166,13 +197,6 @@ def step(s: PointMass, cmd: Command, limits: Limits, dt_s: float, lag_s: float =
     if dv > dv_max:
         dvn, dve = dvn * dv_max / dv, dve * dv_max / dv
     vn, ve = s.vn_mps + dvn, s.ve_mps + dve
-    vd = _toward(s.vd_mps, vd_des, limits.max_accel_v_mps2 * dt_s)
-
-    yaw = s.yaw_rad
-    if yaw_target is not None and math.isfinite(yaw_target):
-        err = _wrap_pi(yaw_target - yaw)
-        dyaw = limits.yaw_rate_max_rps * dt_s
-        yaw = _wrap_pi(yaw + max(-dyaw, min(dyaw, err)))
     return _integrate(s, vn, ve, vd, yaw, dt_s)
 
 

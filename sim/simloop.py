@@ -74,7 +74,8 @@ def physics_step(v: MockVehicle) -> None:
     cmd = v._shaper.shape(shape_in, guidance.controller(v, t))  # as the real autopilot flies it
     limits = guidance.current_limits(v)
     was_on_ground = v._pm.on_ground
-    v._pm = dyn.step(v._pm, cmd, limits, PHYSICS_DT_S, v._tracker.lag_s)
+    v._motion.retune(v.params)
+    v._pm = dyn.step(v._pm, cmd, limits, PHYSICS_DT_S, motion=v._motion)
     v._tracker.advance()
     v._sim_time_s = t = round(t + PHYSICS_DT_S, 9)
     pm = v._pm

@@ -2,10 +2,9 @@
 
 Real autopilots do not sit on their position target: ArduCopter's truth track came 0.01–0.12 m
 inside a 2 m margin at a corner whose targets lay exactly on the margin, PX4's 0.2–1 m, and PX4
-SIH's EKF altitude wandered 9.2–11.7 m at a 10 m target. Three cheap effects model that:
+SIH's EKF altitude wandered 9.2–11.7 m at a 10 m target. The controller's own overshoot and lag
+come from the autopilot's position controller (sim/physics/); two cheap effects add the rest:
 
-- a velocity-response lag (handed to `dynamics.step`): overshoot on a stepping target, lag on a
-  moving one;
 - a slow horizontal *wander* of the point the controller actually holds (gusts, estimator bias):
   an Ornstein-Uhlenbeck process added to every position target, so the truth moves too;
 - EKF noise on the *reported* position only (a fast OU process per axis; PX4's vertical one is
@@ -29,7 +28,6 @@ _BLOCK = 4096  # normals drawn at once
 class TrackingProfile:
     """Magnitudes of one autopilot's tracking imperfections (metres, seconds)."""
 
-    lag_s: float            # horizontal velocity-response time constant (overshoot ~ when Kp*lag > 0.25)
     wander_sigma_m: float   # stationary std-dev of the held point's horizontal offset (per axis)
     wander_tau_s: float     # its correlation time
     ekf_h_sigma_m: float    # reported horizontal noise (per axis)
@@ -46,14 +44,14 @@ class TrackingProfile:
 
 # Tuned so a corner flown with targets on a line crosses it by ~0.01-0.12 m (ArduCopter) and
 # ~0.2-1 m (PX4), see tests/sim/test_realism.py.
-ARDUPILOT_TRACKING = TrackingProfile(lag_s=0.3, wander_sigma_m=0.03, wander_tau_s=4.0,
+ARDUPILOT_TRACKING = TrackingProfile(wander_sigma_m=0.03, wander_tau_s=4.0,
                                      ekf_h_sigma_m=0.02, ekf_h_tau_s=0.5, ekf_v_sigma_m=0.03, ekf_v_tau_s=1.0)
 # PX4's estimate: on PX4 SIH the companion's clearance figure (from the EKF's position) read
 # 0.17-0.45 m more than the truth at map #1's corners, a slowly drifting error (GPS-like), not
 # white noise: 0.2 m per axis, correlated over 8 s (../shared/notes real-autopilots-observed.md).
-PX4_TRACKING = TrackingProfile(lag_s=0.8, wander_sigma_m=0.25, wander_tau_s=3.0,
+PX4_TRACKING = TrackingProfile(wander_sigma_m=0.25, wander_tau_s=3.0,
                                ekf_h_sigma_m=0.2, ekf_h_tau_s=8.0, ekf_v_sigma_m=0.5, ekf_v_tau_s=3.0)
-IDEAL_TRACKING = TrackingProfile(0.0, 0.0, 1.0, 0.0, 1.0, 0.0, 1.0)
+IDEAL_TRACKING = TrackingProfile(0.0, 1.0, 0.0, 1.0, 0.0, 1.0)
 
 
 def profile_for(dialect: str, ideal: bool) -> TrackingProfile:
@@ -79,7 +77,6 @@ class Tracker:
 
     def __init__(self, profile: TrackingProfile, rng: np.random.Generator, dt_s: float):
         self.profile = profile
-        self.lag_s = profile.lag_s
         self.active = any((profile.wander_sigma_m, profile.ekf_h_sigma_m, profile.ekf_v_sigma_m))
         p = profile
         self._wn, self._we = _OU(p.wander_sigma_m, p.wander_tau_s, dt_s), _OU(p.wander_sigma_m, p.wander_tau_s, dt_s)

@@ -51,6 +51,8 @@ from .missions import (MAV_MISSION_ACCEPTED, MAV_MISSION_ERROR, MAV_MISSION_INVA
                        MissionItem, MissionServer)
 from .obstacles import field_for
 from .params import ARDUPILOT_DEFAULTS, PX4_DEFAULTS, ParamStore
+from .physics.horizontal import motion_for
+from .physics.wind import Wind
 from .proximity import ProximitySensor
 from .px4_failsafe import Px4Failsafe
 from .signing import SigningGuard
@@ -120,6 +122,10 @@ class MockVehicle:
         self._tracker = Tracker(profile_for(self.dialect.name, config.ideal),
                                 np.random.default_rng([config.seed, 1]), PHYSICS_DT_S)
         self._shaper = Shaper(self.dialect.name, self.params, self._tracker)
+        # the autopilot's own horizontal position controller flying the airframe (sim/physics)
+        self._wind = (Wind(config.wind, np.random.default_rng([config.seed, 3]), PHYSICS_DT_S)
+                      if config.wind is not None and not config.wind.calm else None)
+        self._motion = motion_for(self.dialect.name, self.params, self._wind, PHYSICS_DT_S)
         self._px4_fs = Px4Failsafe(set_mode=lambda m, r: modes.set_mode(self, m, reason=r),
                                    disarm=self._disarm_quietly,
                                    notify=lambda report: telemetry.statustext(self, "Failsafe activated",

@@ -33,6 +33,7 @@ if TYPE_CHECKING:
     from companion.flight.demo import DemoResult
     from companion.flight.mission import MissionConfig
     from sim import MockVehicle, VehicleConfig
+    from sim.physics.wind import WindConfig
 
 THEN_CHOICES = ("land", "rtl", "hold")
 
@@ -55,6 +56,7 @@ def demo(
     rate: o.DemoRate = None,
     speed: o.DemoSpeed = None,
     step_by_step: o.StepByStep = False,
+    wind: o.Wind = None,
 ) -> int:
     """Start the mock vehicle and the companion on loopback, fly a map, land, print a summary and what the
     companion did about the injected faults. A map's 'unmapped' obstacles are the vehicle's alone: it senses
@@ -78,6 +80,7 @@ def demo(
         if then not in THEN_CHOICES:
             raise BeelineError(f"--then must be land, rtl or hold, got {then!r}")
         faults = parse_faults(loss, latency, outage, gps_glitch)
+        wind_cfg = parse_wind(wind)
         if sensing is None:
             sensing = "sensors" if map_unmapped_count(map) else defaults.FLIGHT_SENSING
         planner_sensing, sensing_fields = flight_sensing(sensing)
@@ -103,16 +106,19 @@ def demo(
         return EXIT_BAD_INPUT
     if not quiet and faults != DemoFaults():
         print(f"mock vehicle faults: {faults.describe()}")
+    if not quiet and wind_cfg is not None:
+        print(f"mock vehicle wind: {wind_cfg.describe()}")
+    overrides = faults.vehicle_overrides() | ({} if wind_cfg is None else {"wind": wind_cfg})
     if fleet:
         from companion.app.demo_fleet import demo_fleet
 
-        return demo_fleet(map, dialect, sp, out, log, sd, alt_m, then, faults, quiet)
+        return demo_fleet(map, dialect, sp, out, log, sd, alt_m, then, faults, quiet, wind=wind_cfg)
     try:
         mcfg = mission_config(alt_m=alt_m, seed=sd, status=not quiet, time_scale=sp, then=then, rate_hz=rate_hz,
                               planner=flight_planner_config(sensing=planner_sensing), speed_mps=speed_mps,
                               step_by_step=step_by_step, **sensing_fields)
         res = asyncio.run(run_demo(map, dialect, sp, out, log, status=not quiet, seed=sd, alt_m=alt_m,
-                                   mission_cfg=mcfg, vehicle_overrides=faults.vehicle_overrides()))
+                                   mission_cfg=mcfg, vehicle_overrides=overrides))
     except KeyboardInterrupt:
         return EXIT_INTERRUPTED
     except (BeelineError, ValueError, OSError) as exc:
@@ -149,6 +155,20 @@ def demo_sensing_rows(res: DemoResult, sensing: str) -> dict:
         rows["obstacles discovered"] = res.flight.obstacles_discovered
         rows["collisions (vehicle)"] = res.collisions
     return rows
+
+
+def parse_wind(text: str | None) -> WindConfig | None:
+    """``--wind SPEED,FROM_DEG[,GUST]`` for the mock vehicle; BeelineError names the option."""
+    from companion.errors import BeelineError
+    from sim.physics.wind import WindConfig
+
+    if text is None:
+        return None
+    try:
+        return WindConfig.parse(text)
+    except ValueError as exc:
+        msg = str(exc)
+        raise BeelineError(msg if msg.startswith("--wind") else f"--wind: {msg}") from None
 
 
 def _seed(text: str | int) -> int:

@@ -26,6 +26,7 @@ if TYPE_CHECKING:
     from companion.fleet.scenario import FleetScenario
     from companion.flight.mission import MissionConfig
     from companion.geo.frames import LocalFrame
+    from sim.physics.wind import WindConfig
     from sim.traffic import TrafficSet
 
 
@@ -181,7 +182,7 @@ async def run_fleet_demo(map_path: str | Path, dialect: str = defaults.DEMO_DIAL
 
 
 def demo_fleet(map: str, dialect: str, speedup: float, out: str | None, log: str | None, seed: int, alt_m: float,
-               then: str, faults, quiet: bool) -> int:
+               then: str, faults, quiet: bool, wind: WindConfig | None = None) -> int:
     """The command's fleet half (options already checked by ``beeline demo``): fly, print the
     per-vehicle table and the fleet's least separation, return the exit code."""
     import asyncio
@@ -198,7 +199,8 @@ def demo_fleet(map: str, dialect: str, speedup: float, out: str | None, log: str
         print(f"fleet demo: {map} ({dialect}, speedup {speedup:g}): flying every vehicle at once")
     try:
         res = asyncio.run(run_fleet_demo(map, dialect, speedup, out, log, seed=seed, mission_cfg=mcfg,
-                                         vehicle_overrides=faults.vehicle_overrides()))
+                                         vehicle_overrides=faults.vehicle_overrides()
+                                         | ({} if wind is None else {"wind": wind})))
     except KeyboardInterrupt:
         return EXIT_INTERRUPTED
     except (BeelineError, ValueError, OSError) as exc:

@@ -168,6 +168,9 @@ Latency = Annotated[Optional[str], typer.Option(
 Outage = Annotated[Optional[str], typer.Option(
     metavar="START,DUR", help="Mock vehicle: link outage from START for DUR simulated seconds.")]
 GpsGlitch = Annotated[Optional[str], typer.Option(metavar="T", help="Mock vehicle: GPS glitch at simulated time T seconds.")]
+Wind = Annotated[Optional[str], typer.Option(
+    metavar="SPEED,FROM_DEG[,GUST]",
+    help="Mock vehicle: wind of SPEED m/s from FROM_DEG degrees true, gusts GUST m/s (1 sigma); e.g. 8,90.")]
 DemoSensing = Annotated[Optional[str], typer.Option(
     help="known, region or sensors (see `beeline fly --help`). Default: sensors when the map has 'unmapped' "
          "obstacles (the mock vehicle senses them), else known.")]

@@ -14,18 +14,20 @@ motion as they change a real vehicle's.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
-from typing import Protocol
+from collections.abc import Callable
+from typing import Any, Protocol
 
 from .airframe import ARDUCOPTER_AIRFRAME, PX4_SIH_AIRFRAME, Airframe, AirframeModel
-from .position_control import (ArduCopterGains, ArduCopterPositionControl, HorizontalTarget, PX4Gains,
-                               PX4PositionControl)
+from .position_control import (ArduCopterGains, ArduCopterPositionControl, HorizontalTarget, ParamReader,
+                               PX4Gains, PX4PositionControl)
 from .wind import Wind
 
 SUBSTEP_S = 0.005
 
 
 class PositionController(Protocol):
+    gains: Any
+
     def reset(self, pn: float, pe: float, vn: float, ve: float, trim_n: float = 0.0, trim_e: float = 0.0) -> None: ...
 
     def update(self, target: HorizontalTarget, pn: float, pe: float, vn: float, ve: float,
@@ -36,7 +38,8 @@ class HorizontalMotion:
     """One vehicle's horizontal position and velocity under its autopilot's control. Owns its state."""
 
     def __init__(self, controller: PositionController, airframe: AirframeModel, wind: Wind | None,
-                 dt_s: float, substep_s: float = SUBSTEP_S):
+                 dt_s: float, substep_s: float = SUBSTEP_S,
+                 gains_from: Callable[[ParamReader], Any] | None = None):
         self.n_sub = max(1, int(round(dt_s / substep_s)))
         self.sub_s = dt_s / self.n_sub
         self.controller = controller
@@ -44,6 +47,15 @@ class HorizontalMotion:
         self.wind = wind
         self._flying = False
         self.limited = False
+        self._gains_from = gains_from
+
+    def retune(self, params: ParamReader) -> None:
+        """Take the autopilot's current parameters (a changed WPNAV_SPEED, MPC_XY_VEL_MAX …)."""
+        if self._gains_from is None:
+            return
+        gains = self._gains_from(params)
+        if gains != self.controller.gains:
+            self.controller.gains = gains
 
     @property
     def tilt_rad(self) -> float:
@@ -86,12 +98,13 @@ class HorizontalMotion:
         return pn, pe, vn, ve
 
 
-def motion_for(dialect: str, params: Mapping[str, float], wind: Wind | None, dt_s: float) -> HorizontalMotion:
+def motion_for(dialect: str, params: ParamReader, wind: Wind | None, dt_s: float) -> HorizontalMotion:
     """The fitted horizontal motion of a dialect ("ardupilot" | "px4") with its parameters."""
     if dialect == "px4":
-        return HorizontalMotion(PX4PositionControl(PX4Gains.from_params(params)), PX4_SIH_AIRFRAME, wind, dt_s)
+        return HorizontalMotion(PX4PositionControl(PX4Gains.from_params(params)), PX4_SIH_AIRFRAME, wind, dt_s,
+                                gains_from=PX4Gains.from_params)
     return HorizontalMotion(ArduCopterPositionControl(ArduCopterGains.from_params(params)), ARDUCOPTER_AIRFRAME,
-                            wind, dt_s)
+                            wind, dt_s, gains_from=ArduCopterGains.from_params)
 
 
 def stopping_distance_m(speed_mps: float, accel_mps2: float, jerk_mps3: float) -> float:

@@ -25,11 +25,17 @@ with other limits moves as that vehicle would.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Protocol
 
 GRAVITY_MPS2 = 9.80665
 CORNER_ACCELERATION_RATIO = 1.0 / math.sqrt(2.0)  # AP_Math/control.h
+
+
+class ParamReader(Protocol):
+    """What the controllers read parameters from: a dict, or the mock's parameter store."""
+
+    def get(self, name: str, default: float, /) -> float: ...
 
 
 @dataclass(frozen=True, slots=True)
@@ -44,6 +50,16 @@ class HorizontalTarget:
     vn_mps: float = 0.0
     ve_mps: float = 0.0
     speed_mps: float | None = None
+    velocity_only: bool = False   # a velocity target: no position to hold (ArduCopter input_vel_accel)
+    t_set_s: float = -1.0         # when the autopilot received it (< 0: compare by value)
+
+    def is_new_after(self, other: HorizontalTarget | None) -> bool:
+        """Whether this target replaces ``other`` (a new setpoint, not the same one re-read)."""
+        if other is None:
+            return True
+        if self.t_set_s >= 0.0 or other.t_set_s >= 0.0:
+            return self.t_set_s != other.t_set_s or self.velocity_only != other.velocity_only
+        return self != other
 
 
 def sqrt_controller(error: float, p: float, second_ord_lim: float, dt: float) -> float:
@@ -128,15 +144,13 @@ class ArduCopterGains:
     guid_timeout_s: float = 3.0      # GUID_TIMEOUT
 
     @classmethod
-    def from_params(cls, params: Mapping[str, float]) -> ArduCopterGains:
+    def from_params(cls, params: ParamReader) -> ArduCopterGains:
         """The gains from ArduCopter's parameters (cm and cdeg where ArduCopter uses them)."""
         d = cls()
 
         def get(name: str, default: float, scale: float = 1.0) -> float:
-            value = params.get(name)
-            if value is None or not math.isfinite(float(value)):
-                return default
-            return float(value) * scale
+            value = float(params.get(name, math.nan))
+            return (value if math.isfinite(value) else default) * scale
 
         angle = get("ANGLE_MAX", math.degrees(d.angle_max_rad) * 100.0) / 100.0
         psc_angle = get("PSC_ANGLE_MAX", 0.0)
@@ -194,10 +208,12 @@ class ArduCopterPositionControl:
         g = self.gains
         if not self._active:
             self.reset(pn, pe, vn, ve)
-        if target is not self._target:
-            self._target = target
+        if target.is_new_after(self._target):
             self._tn, self._te = target.north_m, target.east_m
             self._tvn, self._tve = target.vn_mps, target.ve_mps
+        elif target.t_set_s < 0.0 and not target.velocity_only:
+            self._tn, self._te = target.north_m, target.east_m  # a hold point re-read each loop
+        self._target = target
         if target_age_s > g.guid_timeout_s:  # ModeGuided: a stale pos-vel target loses its velocity
             self._tvn = self._tve = 0.0
         speed = g.speed_mps if target.speed_mps is None else max(0.2, min(50.0, target.speed_mps))
@@ -216,14 +232,18 @@ class ArduCopterPositionControl:
         self._vn += dvn
         self._ve += dve
         # shape_pos_vel_accel_xy(target pos, target vel, accel 0, desired ..., limit_total=False)
-        kpv = 0.5 * g.jerk_mps3 / g.accel_mps2
-        vtn, vte = _sqrt_controller_2d(self._tn - self._pn, self._te - self._pe, kpv, 0.5 * g.accel_mps2, dt)
-        vtn, vte = _limit(vtn, vte, speed)
-        vtn, vte = vtn + self._tvn, vte + self._tve
-        self._shape_vel_accel(vtn, vte, g.accel_mps2, g.jerk_mps3, dt)
-        # the target itself moves on with its velocity (guided_pos_target)
-        self._tn += self._tvn * dt
-        self._te += self._tve * dt
+        if target.velocity_only:  # input_vel_accel_NE: the velocity shaped, no position target
+            vtn, vte = _limit(self._tvn, self._tve, speed)
+            self._shape_vel_accel(vtn, vte, g.accel_mps2, g.jerk_mps3, dt)
+        else:
+            kpv = 0.5 * g.jerk_mps3 / g.accel_mps2
+            vtn, vte = _sqrt_controller_2d(self._tn - self._pn, self._te - self._pe, kpv, 0.5 * g.accel_mps2, dt)
+            vtn, vte = _limit(vtn, vte, speed)
+            vtn, vte = vtn + self._tvn, vte + self._tve
+            self._shape_vel_accel(vtn, vte, g.accel_mps2, g.jerk_mps3, dt)
+            # the target itself moves on with its velocity (guided_pos_target)
+            self._tn += self._tvn * dt
+            self._te += self._tve * dt
         # update_NE_controller: position P (sqrt controller) → velocity PID → lean-angle limit
         cvn, cve = _sqrt_controller_2d(self._pn - pn, self._pe - pe, g.pos_p, g.accel_mps2, dt)
         vsn, vse = cvn + self._vn, cve + self._ve
@@ -284,13 +304,13 @@ class PX4Gains:
     tilt_max_rad: float = math.radians(45.0)    # MPC_TILTMAX_AIR
 
     @classmethod
-    def from_params(cls, params: Mapping[str, float]) -> PX4Gains:
+    def from_params(cls, params: ParamReader) -> PX4Gains:
         """The gains from PX4's parameters."""
         d = cls()
 
         def get(name: str, default: float) -> float:
-            value = params.get(name)
-            return float(value) if value is not None and math.isfinite(float(value)) else default
+            value = float(params.get(name, math.nan))
+            return value if math.isfinite(value) else default
 
         return cls(vel_max_mps=max(0.2, get("MPC_XY_VEL_MAX", d.vel_max_mps)), pos_p=get("MPC_XY_P", d.pos_p),
                    vel_p=get("MPC_XY_VEL_P_ACC", d.vel_p), vel_i=get("MPC_XY_VEL_I_ACC", d.vel_i),
@@ -319,8 +339,11 @@ class PX4PositionControl:
         """One loop: the acceleration asked of the airframe (NE m/s²) and whether it is limited."""
         g = self.gains
         vmax = g.vel_max_mps if target.speed_mps is None else max(0.2, min(g.vel_max_mps, target.speed_mps))
-        ppn, ppe = (target.north_m - pn) * g.pos_p, (target.east_m - pe) * g.pos_p
-        vsn, vse = _constrain_xy(ppn, ppe, target.vn_mps, target.ve_mps, vmax)
+        if target.velocity_only:
+            vsn, vse = _limit(target.vn_mps, target.ve_mps, vmax)
+        else:
+            ppn, ppe = (target.north_m - pn) * g.pos_p, (target.east_m - pe) * g.pos_p
+            vsn, vse = _constrain_xy(ppn, ppe, target.vn_mps, target.ve_mps, vmax)
         if self._prev_vn is None:
             self._prev_vn, self._prev_ve = vn, ve
         # vel_dot: PX4 differentiates the (filtered) velocity estimate

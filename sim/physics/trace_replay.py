@@ -99,7 +99,7 @@ def replay(trace: Trace, wind: WindConfig | None = None, seed: int = 0) -> np.nd
             _, mask, x, y, vx, vy = sps[i_sp]
             use_vel = (int(mask) & POS_ONLY_MASK_BITS) == 0
             target = HorizontalTarget(float(x), float(y), float(vx) if use_vel else 0.0,
-                                      float(vy) if use_vel else 0.0)
+                                      float(vy) if use_vel else 0.0, t_set_s=float(sps[i_sp, 0]))
             t_target = float(sps[i_sp, 0])
             i_sp += 1
         n, e, vn, ve = motion.step(target, n, e, vn, ve, target_age_s=t - t_target)
@@ -165,7 +165,7 @@ def figures(trace: Trace, track: np.ndarray) -> Figures:
         brake_t = trace.t_cmd
     elif "brake_cmd" in h:
         bc = h["brake_cmd"]
-        brake_t = float(bc.get("t")) if isinstance(bc, dict) and "t" in bc else None
+        brake_t = float(bc["t"]) if isinstance(bc, dict) and "t" in bc else None
     if brake_t is not None:
         k0 = int(np.searchsorted(t, brake_t))
         start = track[k0, 1:3]

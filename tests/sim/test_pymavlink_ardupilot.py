@@ -41,7 +41,7 @@ def test_guided_flight_takeoff_goto_land(threaded_vehicle, client_factory):
     assert abs(gp.lat / 1e7 - v.state.lat_deg) < 2e-5 and abs(gp.relative_alt / 1000 - 10) < 0.5
     pt = c.recv("POSITION_TARGET_LOCAL_NED")
     assert pt is not None and abs(pt.x - 20) < 1e-3 and pt.type_mask == 3576
-    assert max(t[1] for t in v.track) < 20.3  # no overshoot
+    assert 20.0 < max(t[1] for t in v.track) < 20.8  # ArduCopter SITL overshot a 20 m step by 0.58 m
 
     assert c.command(MAV.MAV_CMD_NAV_LAND, 0, 0, 0, NAN) == MAV.MAV_RESULT_ACCEPTED
     v.wait_until_blocking(lambda s: s.landed and not s.armed, 40)

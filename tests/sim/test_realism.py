@@ -20,7 +20,8 @@ from pymavlink.generator.mavcrc import x25crc
 from sim import dynamics as dyn
 from sim.events import CRC_EXTRA, EVENTS, event_id, events_for_statustext
 from sim.log import read_log
-from sim.tracking import ARDUPILOT_TRACKING, PX4_TRACKING, Tracker
+from sim.physics.horizontal import motion_for
+from sim.tracking import ARDUPILOT_TRACKING, Tracker
 
 MAV = mavutil.mavlink
 NAN = float("nan")
@@ -130,12 +131,14 @@ def test_tracking_error_takes_the_vehicle_over_a_margin_line(threaded_vehicle, c
 
 
 @pytest.mark.timeout(120)
-def test_ideal_tracks_exactly(threaded_vehicle, client_factory):
+def test_ideal_has_no_wander_and_no_estimator_noise(threaded_vehicle, client_factory):
+    """`ideal` takes the noise away, not the autopilot's controller: the corner is flown as PX4's
+    position controller flies it (a fraction of a metre past the lines), the report is the truth."""
     v = threaded_vehicle(dialect="px4", speedup=5.0, ideal=True)
     c = client_factory(v.listen_address[1])
     with c.heartbeating():
         depth = _fly_corner(v, c)
-    assert depth < 1e-6
+    assert 0.0 < depth < 1.5
     c.drain()
     lp = c.recv("LOCAL_POSITION_NED", cond=lambda m: abs(m.z + 10.0) < 0.5)
     assert lp is not None
@@ -176,23 +179,23 @@ def test_tracker_is_seeded_and_ardupilot_noise_is_centimetres():
     a, b, other = run(1), run(1), run(2)
     assert np.array_equal(a, b) and not np.array_equal(a, other)
     assert 0.01 < a[:, 0].std() < 0.04 and 0.02 < a[:, 3].std() < 0.08  # EKF ~2 cm, wander ~4 cm
-    px4 = Tracker(PX4_TRACKING, np.random.default_rng(0), 0.02)
-    assert px4.lag_s > ARDUPILOT_TRACKING.lag_s
 
 
-def test_lag_makes_a_step_overshoot_and_zero_lag_does_not():
-    lim = dyn.Limits()
+def test_each_dialect_overshoots_a_step_as_its_autopilot_does():
+    """A 2 m step through the point-mass step with each dialect's fitted motion: ArduCopter SITL
+    overshot 0.13 m, PX4 SIH 0.11-0.24 m (tests/data/traces); the ideal profile does not."""
+    lim = dyn.Limits(max_speed_h_mps=5.0)
 
-    def peak(lag):
+    def peak(motion):
         s = dyn.PointMass(on_ground=False, down_m=-10.0)
         best = 0.0
-        for _ in range(1000):
-            s = dyn.step(s, dyn.GoTo(2.0, 0.0, -10.0), lim, 0.02, lag)
+        for _ in range(500):
+            s = dyn.step(s, dyn.GoTo(2.0, 0.0, -10.0), lim, 0.02, motion=motion)
             best = max(best, s.north_m)
         return best - 2.0
-    assert peak(0.0) <= 1e-9
-    assert 0.01 < peak(PX4_TRACKING.lag_s) < 0.5
-    assert peak(ARDUPILOT_TRACKING.lag_s) < peak(PX4_TRACKING.lag_s)
+    assert peak(None) <= 1e-9
+    assert 0.03 < peak(motion_for("ardupilot", {}, None, 0.02)) < 0.2
+    assert 0.05 < peak(motion_for("px4", {}, None, 0.02)) < 0.4
 
 
 # --- 2. fence capacity ---------------------------------------------------------------------------
