@@ -70,6 +70,7 @@ class Control:
         self._owner = Owner.NOBODY
         self._before_pause = Owner.NOBODY
         self._target_ne: np.ndarray | None = None
+        self._vel_ne: np.ndarray | None = None
         self._alt_m = 0.0
         self.reason = ""
         self.history: collections.deque[tuple[Owner, Owner, str]] = collections.deque(maxlen=HISTORY_KEPT)
@@ -90,15 +91,23 @@ class Control:
         return self._target_ne
 
     @property
+    def vel_ne(self) -> np.ndarray | None:
+        """The target's velocity (2,) m/s, north and east (continuous flight's position + velocity
+        targets); None: a position-only target."""
+        return self._vel_ne
+
+    @property
     def alt_m(self) -> float:
         """The target's altitude above home (m)."""
         return self._alt_m
 
     # ---------------------------------------------------------------- the target
-    def aim(self, ne: np.ndarray, alt_m: float | None = None) -> None:
-        """The target from now on: ``ne`` (2,) in the planning frame; ``alt_m`` above home (kept if None).
-        Aiming does not change who commands."""
+    def aim(self, ne: np.ndarray, alt_m: float | None = None, vel_ne: np.ndarray | None = None) -> None:
+        """The target from now on: ``ne`` (2,) in the planning frame; ``alt_m`` above home (kept if None);
+        ``vel_ne`` (2,) m/s its velocity (None: position only — every hold is). Aiming does not
+        change who commands."""
         self._target_ne = np.asarray(ne, dtype=float).reshape(2).copy()
+        self._vel_ne = None if vel_ne is None else np.asarray(vel_ne, dtype=float).reshape(2).copy()
         if alt_m is not None:
             self._alt_m = float(alt_m)
 

@@ -54,6 +54,10 @@ class CruiseConfig:
     (PSC_POSXY_P, MPC_XY_P ≈ 1/s). ``tracking_lag_s``: its velocity-response lag, for the turn rule;
     None = the autopilot's (:data:`TRACKING_LAG_S`).
     ``continuous``: False flies step by step, waiting at every target (the flight before issue 16).
+    ``feed_forward``: stream the trajectory's position + velocity (type mask 3520); False streams
+    position-only carrots a lead ahead, the lead set by the trajectory's speed (issue 24).
+    ``lookahead_s``: how far ahead of the commanded point on the trajectory a target is taken (s;
+    the setpoint's own latency).
     """
 
     speed_mps: float | None = None
@@ -62,6 +66,8 @@ class CruiseConfig:
     tracking_lag_s: float | None = None
     min_lead_m: float = 1.0
     continuous: bool = True
+    feed_forward: bool = True
+    lookahead_s: float = 0.2
 
     def __post_init__(self) -> None:
         lo, hi = SPEED_RANGE_MPS
@@ -73,6 +79,8 @@ class CruiseConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"cruise {name} must be > 0, got {v!r}")
+        if not (math.isfinite(self.lookahead_s) and 0 <= self.lookahead_s <= 2.0):
+            raise ValueError(f"cruise lookahead_s must be 0..2 s, got {self.lookahead_s!r}")
         if self.tracking_lag_s is not None and not (math.isfinite(self.tracking_lag_s) and self.tracking_lag_s >= 0):
             raise ValueError(f"cruise tracking_lag_s must be >= 0 s, got {self.tracking_lag_s!r}")
 
@@ -80,12 +88,18 @@ class CruiseConfig:
 @dataclass(frozen=True, slots=True)
 class Pace:
     """The pace of one flight: the speed flown (m/s), the vehicle's limit and acceleration, and
-    where they came from (for the summary)."""
+    where they came from (for the summary); then what the trajectory needs of the vehicle, read
+    back where it can be (companion/flight/speed_setting.py): the lateral acceleration a turn may
+    ask (m/s²; None = ``accel_mps2``) and how long a position + velocity target commits the vehicle
+    to fly on along its velocity when the stream stops (s: ArduCopter's GUID_TIMEOUT, PX4's
+    1 / MPC_XY_P — its position loop settles v/P beyond the last target)."""
 
     speed_mps: float
     limit_mps: float
     accel_mps2: float
     source: str
+    lat_accel_mps2: float | None = None
+    commit_s: float = 3.0
 
 
 def lead_for(speed_mps: float, accel_mps2: float, gain: float) -> float:

@@ -32,6 +32,7 @@ from companion.flight.flightlog import FlightLog
 from companion.flight.mission_config import MissionConfig
 from companion.flight.mission_result import MissionResult
 from companion.flight.route_ahead import RouteAhead
+from companion.flight.trajectory import Limits, Trajectory, plan
 from companion.geo.obstacles import ObstacleSet
 from companion.planning.planner import Step
 
@@ -39,6 +40,14 @@ ARRIVED = "arrived"
 #: Vehicle seconds between two fresh routes from the measured position when no carrot is clear;
 #: sooner than that the step-by-step loop decides (it holds, retries, or says stuck).
 REROUTE_AFTER_S = 2.0
+#: The share of the vehicle's acceleration limits the trajectory plans with: the rest is the
+#: position loop's, to correct a tracking error without saturating.
+HEADROOM = 0.85
+#: Where on the trajectory a position + velocity target is tried, as fractions of the way from the
+#: vehicle's projection to the look-ahead point (farthest first).
+TARGET_FRACTIONS = (1.0, 0.8, 0.6, 0.4, 0.2, 0.0)
+#: The least room (m) the commanded point has ahead of the vehicle's projection.
+MIN_LEAD_ROOM_M = 2.0
 
 
 class Cruising:
@@ -67,7 +76,7 @@ class Cruising:
     def _admitted(self, current: np.ndarray, target: np.ndarray) -> bool:
         raise NotImplementedError  # PlanLoop._admitted
 
-    def _stream(self, current: np.ndarray, target: np.ndarray, alt_m: float) -> None:
+    def _stream(self, current: np.ndarray, target: np.ndarray, alt_m: float, vel_ne: np.ndarray | None = None) -> None:
         raise NotImplementedError  # PlanLoop._stream
 
     def _judge_step(self, start: np.ndarray, goal: np.ndarray, step: Step, admit: bool = False, **log: Any) -> bool:
@@ -106,14 +115,17 @@ async def cruise(pl: Cruising, goal: np.ndarray, alt_m: float, pace: Pace) -> st
     period = 1.0 / (cfg.rate_hz * cfg.time_scale)
     # at the vehicle's own limit a metre more saturates it (its controller caps the speed); below
     # it the lead itself is the pace (PX4 OFFBOARD does not take DO_CHANGE_SPEED)
-    full = lead_for(pace.speed_mps, pace.accel_mps2, cc.position_gain) + (1.0 if pace.speed_mps >= pace.limit_mps else 0.0)
-    leads = np.maximum(full * np.asarray(LEAD_FRACTIONS), cc.min_lead_m)
-    plan_ahead_m = full + pace.speed_mps * 1.0 + pl.cfg.planner.region_m
+    extra = 1.0 if pace.speed_mps >= pace.limit_mps else 0.0
+    full = lead_for(pace.speed_mps, pace.accel_mps2, cc.position_gain) + extra
+    limits = trajectory_limits(pace, cc.feed_forward)
+    stop_m = pace.speed_mps ** 2 / (2.0 * limits.accel_mps2)
+    plan_ahead_m = max(full, stop_m) + pace.speed_mps * 1.0 + pl.cfg.planner.region_m
     budget = cfg.planner.tracking_budget_m
     lag = cc.tracking_lag_s if cc.tracking_lag_s is not None else TRACKING_LAG_S["px4" if v.dialect.is_px4 else "ardupilot"]
     route = RouteAhead(v.position_ne())
+    course = _Course(route, limits, v.vehicle_time_s())
     rerouted_s = -math.inf
-    near = _Near(full + cfg.margin_m + budget + 3.0)
+    near = _Near(max(full, float(limits.commit_m(pace.speed_mps))) + cfg.margin_m + budget + 3.0)
     while True:
         if not v.commanding:
             return "not commanding"
@@ -127,39 +139,142 @@ async def cruise(pl: Cruising, goal: np.ndarray, alt_m: float, pace: Pace) -> st
         if not (route.reaches_goal or route.blocked) and route.ahead_m() < plan_ahead_m:
             await _extend(pl, route, goal)
             p = v.position_ne()
+            course.stale = True
         route.project(p)
-        carrots = route.points_at(route.s + leads)
         vel = np.asarray(v.state.velocity_ned[:2], dtype=float)
         local = near.of(pl.obstacles, p)
-        k = pick_lead(p, vel, carrots, local, budget, lag)
-        tick_leads, straight = leads, False
-        if k is not None and k > 0 and route.s + leads[0] < route.length_m:  # the route goes on: a corner
-            ahead = straight_on(p, vel, carrots[k], float(leads[0]), local, budget, lag)
-            if ahead is not None:  # first in this tick's list, the route's carrots after it
-                carrots, tick_leads, k, straight = np.vstack([ahead, carrots]), np.concatenate([leads[:1], leads]), 0, True
-        # the last line of defence, on the whole world: the segment, and from every pending target
-        while k is not None and not (pl.step_is_clear(p, carrots[k]) and pl._admitted(p, carrots[k])):
-            k = k + 1 if k + 1 < len(carrots) else None
-        if k is None:
+        course.update(pl, local, budget, v.vehicle_time_s(), vel)
+        pick: tuple[np.ndarray, np.ndarray | None, dict] | None
+        if cc.feed_forward:
+            pick = _pos_vel_target(pl, course, p, local, budget, cc.lookahead_s)
+        else:
+            pick = _carrot(pl, course, p, vel, local, budget, lag, pace, extra)
+        if pick is None:
             pl.flog.write("event", event="cruise_no_carrot", pos_ne=p, s_m=route.s)
             now = v.vehicle_time_s()
-            if now - rerouted_s < REROUTE_AFTER_S:
-                return "no clear carrot"
+            clear_of_margin = float(pl.obstacles.clearance(p[None])[0]) >= pl.obstacles.margin_m
+            if not clear_of_margin and now - rerouted_s < REROUTE_AFTER_S:
+                return "no clear carrot"  # inside the margin: the step-by-step loop's escape rule
             # the vehicle went wide of the route (a lag, a gust): plan afresh from where it is,
-            # still flying towards the carrot streamed last (checked when it was streamed)
+            # still flying towards the target streamed last (checked when it was streamed)
             route, rerouted_s = RouteAhead(p), now
+            course = _Course(route, limits, now, v_start_mps=float(np.hypot(*vel)))
+            await asyncio.sleep(period)
             continue
-        target = carrots[k]
+        target, tvel, log = pick
         if not np.array_equal(target, v.setpoint_ne):
-            pl._stream(p, target, alt_m)
-            pl.flog.write("carrot", pos_ne=p, target_ne=target, lead_m=round(float(tick_leads[k]), 3),
-                          s_m=round(route.s, 3), straight_on=straight and k == 0)
+            pl._stream(p, target, alt_m, tvel)
+            pl.flog.write("carrot", pos_ne=p, target_ne=target, s_m=round(route.s, 3),
+                          **({"vel_ne": tvel} if tvel is not None else {}), **log)
         if route.blocked and route.ahead_m() <= cfg.acceptance_m:
-            return "route blocked"
+            if float(pl.obstacles.clearance(p[None])[0]) < pl.obstacles.margin_m:
+                return "route blocked"
+            # the planner found no step from the route's end: at rest there, plan from here
+            if float(np.hypot(*vel)) < 0.5:
+                route = RouteAhead(p)
+                course = _Course(route, limits, v.vehicle_time_s())
         reason = pl.stuck.stuck_reason()
         if reason is not None:
             return f"stuck: {reason}"
         await asyncio.sleep(period)
+
+
+def trajectory_limits(pace: Pace, feed_forward: bool) -> Limits:
+    """What the trajectory asks of the vehicle: the cruise speed, :data:`HEADROOM` of its
+    acceleration and lateral acceleration (the rest is the position loop's to correct with), and
+    the commitment of a velocity target (none for position-only carrots)."""
+    lat = pace.lat_accel_mps2 if pace.lat_accel_mps2 is not None else pace.accel_mps2
+    return Limits(pace.speed_mps, pace.accel_mps2 * HEADROOM, lat * HEADROOM, pace.commit_s if feed_forward else 0.0)
+
+
+class _Course:
+    """The trajectory over the route ahead and the commanded point on it (``s_cmd``, m of route):
+    the point advances along the trajectory on the vehicle's clock, never behind the vehicle's
+    projection and never more than :func:`_lead_room` ahead of it, so a lagging vehicle (wind, a
+    slow autopilot) is waited for, not left behind by a target running away. Rebuilt from the
+    commanded point, at its planned speed (the velocity streamed stays continuous), whenever the
+    route grows."""
+
+    def __init__(self, route: RouteAhead, limits: Limits, now_s: float, v_start_mps: float = 0.0) -> None:
+        self.route, self.limits = route, limits
+        self.s_cmd = route.s
+        self.t_s = now_s
+        self.v_start = min(v_start_mps, limits.speed_mps)
+        self.traj: Trajectory | None = None
+        self.stale = True
+
+    def update(self, pl: Cruising, obstacles: ObstacleSet, budget_m: float, now_s: float, vel_ne: np.ndarray) -> None:
+        r = self.route
+        if self.stale or self.traj is None:
+            # from the vehicle's projection (targets may be needed between it and the commanded
+            # point), at the old profile's speed there: the same profile but for what was added
+            s0 = min(r.s, self.s_cmd)
+            v0 = self.traj.speed_at(s0) if self.traj is not None else self.v_start
+            self.traj = plan(r.points, self.limits, s0, v0, obstacles, budget_m)
+            self.stale = False
+            pl.flog.write("trajectory", s_m=round(s0, 3), v_start_mps=round(v0, 3),
+                          planned_s=round(self.traj.duration_s, 3), end_s_m=round(self.traj.end_s, 3),
+                          reaches_goal=r.reaches_goal)
+        dt = max(now_s - self.t_s, 0.0)
+        self.t_s = now_s
+        s = self.traj.advance(self.s_cmd, dt)
+        self.s_cmd = min(max(s, r.s), r.s + _lead_room(self.traj.speed_at(r.s)), self.traj.end_s)
+        self.s_cmd = max(self.s_cmd, self.traj.s_m[0])
+
+
+def _lead_room(v_mps: float) -> float:
+    """How far (m) the commanded point may run ahead of the vehicle's projection on the route: a
+    second of the planned speed, at least :data:`MIN_LEAD_ROOM_M`."""
+    return max(MIN_LEAD_ROOM_M, v_mps * 1.0)
+
+
+def _pos_vel_target(pl: Cruising, course: _Course, p: np.ndarray, obstacles: ObstacleSet, budget_m: float,
+                    lookahead_s: float) -> tuple[np.ndarray, np.ndarray, dict] | None:
+    """The trajectory's state ``lookahead_s`` after the commanded point — or nearer, down to the
+    vehicle's projection on the route — whose segment from ``p`` passes the last line of defence,
+    its velocity cut where its commitment would not keep ``margin − budget_m``; None when none does."""
+    traj = course.traj
+    assert traj is not None
+    s_veh = max(course.route.s, float(traj.s_m[0]))
+    s_far = traj.advance(course.s_cmd, lookahead_s)
+    for f in TARGET_FRACTIONS:
+        s = s_veh + f * (s_far - s_veh)
+        target, tvel = traj.state_at(s)
+        if not (pl.step_is_clear(p, target) and pl._admitted(p, target)):
+            continue
+        speed = float(np.hypot(*tvel))
+        if speed > 1e-6:
+            reach = float(course.limits.commit_m(speed))
+            end = target + tvel * (reach / speed)
+            if float(obstacles.segment_clearance(target, end[None])[0]) < obstacles.margin_m - budget_m:
+                tvel = tvel * 0.0  # (the profile keeps this from happening: a safety net)
+        return target, tvel, {"v_mps": round(speed, 3), "s_cmd_m": round(s, 3)}
+    return None
+
+
+def _carrot(pl: Cruising, course: _Course, p: np.ndarray, vel: np.ndarray, local: ObstacleSet, budget: float,
+            lag: float, pace: Pace, extra: float) -> tuple[np.ndarray, None, dict] | None:
+    """A position-only carrot on the route, :func:`lead_for` the trajectory's speed ahead of the
+    vehicle's projection (so it slows before a corner), chosen by :func:`pick_lead` and
+    :func:`straight_on` and passed by the last line of defence; None when none does."""
+    route, traj = course.route, course.traj
+    assert traj is not None
+    v_plan = max(traj.speed_at(route.s), traj.speed_at(course.s_cmd), 0.3)
+    full = lead_for(v_plan, pace.accel_mps2, pl.cfg.cruise.position_gain) + (extra if v_plan >= pace.speed_mps - 1e-6 else 0.0)
+    leads = np.maximum(full * np.asarray(LEAD_FRACTIONS), pl.cfg.cruise.min_lead_m)
+    carrots = route.points_at(route.s + leads)
+    k = pick_lead(p, vel, carrots, local, budget, lag)
+    tick_leads, straight = leads, False
+    if k is not None and k > 0 and route.s + leads[0] < route.length_m:  # the route goes on: a corner
+        ahead = straight_on(p, vel, carrots[k], float(leads[0]), local, budget, lag)
+        if ahead is not None:  # first in this tick's list, the route's carrots after it
+            carrots, tick_leads, k, straight = np.vstack([ahead, carrots]), np.concatenate([leads[:1], leads]), 0, True
+    # the last line of defence, on the whole world: the segment, and from every pending target
+    while k is not None and not (pl.step_is_clear(p, carrots[k]) and pl._admitted(p, carrots[k])):
+        k = k + 1 if k + 1 < len(carrots) else None
+    if k is None:
+        return None
+    return carrots[k], None, {"lead_m": round(float(tick_leads[k]), 3), "straight_on": straight and k == 0}
 
 
 async def _extend(pl: Cruising, route: RouteAhead, goal: np.ndarray) -> None:

@@ -257,7 +257,8 @@ class MissionRunner(PlanLoop):
             self.pace = await set_pace(v, cfg.cruise, cfg.time_scale)
             self.result.speed_mps, self.result.speed_source = self.pace.speed_mps, self.pace.source
             self._event("pace", speed_mps=self.pace.speed_mps, limit_mps=self.pace.limit_mps,
-                        accel_mps2=self.pace.accel_mps2, source=self.pace.source)
+                        accel_mps2=self.pace.accel_mps2, source=self.pace.source,
+                        lat_accel_mps2=self.pace.lat_accel_mps2, commit_s=self.pace.commit_s)
         self._cruise_from = (v.vehicle_time_s(), len(self._track))  # the legs start: takeoff → arrival
         for i, goal in enumerate(self.legs):
             self._leg = i

@@ -181,9 +181,10 @@ class PlanLoop(Cruising):
             return False
         return self.feed.refresh(self.world, self.vehicle.vehicle_time_s())
 
-    def _stream(self, current: np.ndarray, target: np.ndarray, alt_m: float) -> None:
-        """Stream ``target`` and publish it to the feed at once (no ``await`` since the re-check)."""
-        self.vehicle.set_setpoint(target, alt_m)
+    def _stream(self, current: np.ndarray, target: np.ndarray, alt_m: float, vel_ne: np.ndarray | None = None) -> None:
+        """Stream ``target`` (with its velocity ``vel_ne``, continuous flight) and publish it to the
+        feed at once (no ``await`` since the re-check)."""
+        self.vehicle.set_setpoint(target, alt_m, vel_ne)
         if self.feed is not None:
             self.feed.commit(current, target)
 

@@ -28,6 +28,10 @@ from companion.mavlink.link import Link
 
 SetpointFrame = Literal["auto", "local", "global"]
 POSITION_ONLY_MASK = 0x0DF8  # ignore velocity, acceleration, yaw, yaw rate (POSITION_TARGET_TYPEMASK)
+POSITION_VELOCITY_MASK = 0x0DC0  # 3520: position + velocity; ignore acceleration, yaw, yaw rate
+#: A position + velocity target re-sent unchanged moves on along its velocity for up to this long
+#: (vehicle s) — as ArduCopter itself advances it — so a re-send never pulls the target back.
+MAX_EXTRAPOLATE_S = 0.5
 
 
 @dataclass(frozen=True, slots=True)
@@ -51,6 +55,7 @@ class SetpointStreamer(VehicleCommands):
         #: Who commands the vehicle and towards what: the one writer of both (the streamer only reads it).
         self.control = Control()
         self.setpoints_sent = 0
+        self._aimed_s = time.monotonic()  # when the target was last set (wall s)
         self.max_stream_gap_s = 0.0  # longest pause between two setpoints while streaming (wall s)
         self._gap_ref: float | None = None
         #: the latest intervals between two streamed setpoints (wall s): the stream's jitter
@@ -88,9 +93,11 @@ class SetpointStreamer(VehicleCommands):
         return self.setpoint_frame_request
 
     # ------------------------------------------------------------------ setpoints
-    def set_setpoint(self, ne: np.ndarray, alt_m: float | None = None) -> None:
-        """The target the streamer sends from now on: ``ne`` (2,) in the planning frame, altitude above home."""
-        self.control.aim(ne, alt_m)
+    def set_setpoint(self, ne: np.ndarray, alt_m: float | None = None, vel_ne: np.ndarray | None = None) -> None:
+        """The target the streamer sends from now on: ``ne`` (2,) in the planning frame, altitude above
+        home, and ``vel_ne`` (2,) m/s for a position + velocity target (None: position only)."""
+        self.control.aim(ne, alt_m, vel_ne)
+        self._aimed_s = time.monotonic()
 
     def _local_down(self, alt_m: float) -> float:
         s = self.state
@@ -104,18 +111,24 @@ class SetpointStreamer(VehicleCommands):
         if target_ne is None or self.target is None:
             return
         t_ms = int((time.monotonic() - self._t0) * 1000) & 0xFFFFFFFF
+        vel = self.control.vel_ne
+        mask, vn, ve = POSITION_ONLY_MASK, 0.0, 0.0
+        if vel is not None:
+            mask, vn, ve = POSITION_VELOCITY_MASK, float(vel[0]), float(vel[1])
+            age_s = min((time.monotonic() - self._aimed_s) * self.time_scale, MAX_EXTRAPOLATE_S)
+            target_ne = target_ne + vel * max(age_s, 0.0)
         n, e = (float(v) for v in target_ne)
         if self.setpoint_frame == "local":
             msg = mav2.MAVLink_set_position_target_local_ned_message(
-                t_ms, self.target[0], self.target[1], mav2.MAV_FRAME_LOCAL_NED, POSITION_ONLY_MASK,
-                n, e, self._local_down(self.control.alt_m), 0, 0, 0, 0, 0, 0, 0, 0)
+                t_ms, self.target[0], self.target[1], mav2.MAV_FRAME_LOCAL_NED, mask,
+                n, e, self._local_down(self.control.alt_m), vn, ve, 0, 0, 0, 0, 0, 0)
         else:
             assert self.frame is not None
             lat, lon = self.frame.to_geodetic(np.array([[n, e]]))
             msg = mav2.MAVLink_set_position_target_global_int_message(
-                t_ms, self.target[0], self.target[1], mav2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, POSITION_ONLY_MASK,
+                t_ms, self.target[0], self.target[1], mav2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mask,
                 int(round(float(lat[0]) * 1e7)), int(round(float(lon[0]) * 1e7)), self.control.alt_m,
-                0, 0, 0, 0, 0, 0, 0, 0)
+                vn, ve, 0, 0, 0, 0, 0, 0)
         self.link.send(msg)
         self.setpoints_sent += 1
         now = time.monotonic()

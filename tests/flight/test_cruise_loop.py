@@ -85,6 +85,7 @@ class _Loop(Cruising):
         self._last_plan_s = math.nan
         self._obs = ObstacleSet.from_rects(np.array([ZONE]), margin_m=2.0)
         self.streamed: list[tuple[np.ndarray, np.ndarray]] = []
+        self.velocities: list[np.ndarray | None] = []
 
     @property
     def obstacles(self) -> ObstacleSet:
@@ -99,8 +100,9 @@ class _Loop(Cruising):
     def _admitted(self, current, target) -> bool:
         return True
 
-    def _stream(self, current, target, alt_m) -> None:
+    def _stream(self, current, target, alt_m, vel_ne=None) -> None:
         self.streamed.append((np.array(current), np.array(target)))
+        self.velocities.append(None if vel_ne is None else np.array(vel_ne))
         self.vehicle.setpoint_ne = np.array(target)
 
 
@@ -146,4 +148,26 @@ async def test_a_vehicle_gone_wide_gets_a_fresh_route_from_where_it_is(monkeypat
     # the planner was asked for a step from the measured position (a fresh route), not only
     # from the end of the old one
     assert any(np.allclose(s, wide, atol=1.0) for s in loop.planner.starts)
+    assert all(_clear_of_margin(p, t) for p, t in loop.streamed)
+
+
+async def test_targets_carry_the_trajectorys_velocity_within_the_limits(monkeypatch):
+    loop = _Loop()
+    assert await _fly(loop, monkeypatch) == ARRIVED
+    vels = [v for v in loop.velocities if v is not None]
+    assert len(vels) == len(loop.velocities)           # position + velocity targets by default
+    speeds = np.hypot(*np.asarray(vels).T)
+    assert speeds.max() <= 5.0 + 1e-9                   # the pace's speed
+    assert speeds.max() > 2.0                           # and it does fly
+
+
+async def test_position_only_carrots_are_still_there(monkeypatch):
+    from dataclasses import replace
+
+    from companion.flight.cruise import CruiseConfig
+
+    loop = _Loop()
+    loop.cfg = replace(loop.cfg, cruise=CruiseConfig(feed_forward=False))
+    assert await _fly(loop, monkeypatch) == ARRIVED
+    assert all(v is None for v in loop.velocities)
     assert all(_clear_of_margin(p, t) for p, t in loop.streamed)

@@ -59,6 +59,24 @@ async def test_continuous_flight_hands_targets_over_and_keeps_every_segment_clea
     assert raw_distance_m(res.track_ne, map2, res.home) >= MARGIN_M - FLIGHT_TRACKING_BUDGET_M
 
 
+@pytest.mark.parametrize("dialect", ["ardupilot", "px4"])
+async def test_a_trajectory_flight_clear_of_the_margin_never_falls_back_to_step_by_step(dialect, tmp_path):
+    """Issue 24: the route ahead flown as a timed trajectory, position + velocity targets on the
+    wire; a vehicle that stays clear of the margin is replanned from where it is, never handed to
+    the step-by-step loop."""
+    from tests.integration.conftest import MAP1
+
+    log = tmp_path / "f.jsonl"
+    res = await run_demo(MAP1, dialect, speedup(dialect), log_path=log, mission_cfg=mission_cfg(dialect))
+    assert res.flight.exit_code == EXIT_OK and res.flight.reached and res.breaches == 0, res.flight.reason
+    assert not [e for e in res.flight.events if e.get("event") == "cruise_paused"]
+    carrots = _records(log, "carrot")
+    assert carrots and all("vel_ne" in c for c in carrots)
+    assert max(np.hypot(*c["vel_ne"]) for c in carrots) <= res.flight.summary()["cruise_speed_mps"] + 1e-3  # (the log rounds)
+    trajectories = _records(log, "trajectory")
+    assert trajectories and all(t["planned_s"] >= 0 for t in trajectories)
+
+
 async def test_speed_sets_the_pace_and_is_never_exceeded(tmp_path):
     from tests.integration.conftest import MAP1
 
