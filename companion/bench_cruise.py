@@ -1,11 +1,16 @@
-"""`beeline bench cruise`: continuous flight (issue 16) beside the step-by-step flight before it,
-in the same run, on the mock vehicle with its realistic tracking (sim/tracking.py): the paper maps
-and one generated map of each suite family, both dialects, ``--rate 20``, speedup 10.
+"""`beeline bench cruise`: continuous flight (issues 16 and 24) measured against the time-optimal
+time of the route it planned, on the mock vehicle: the paper maps (and, without ``--quick``, one
+generated map of each suite family), both dialects, at 3, 5 and 10 m/s, with the trajectory's
+targets streamed as position + velocity (the default) and as position-only carrots; ``--rate 20``,
+speedup 10.
 
-Each row is one flight's summary: the legs' time (vehicle s, takeoff done → goal), the mean
-ground speed over them and its share of the vehicle's speed limit (5 m/s: WPNAV_SPEED 500 cm/s,
-MPC_XY_VEL_MAX 5), the track's least clearance to the raw zones, and the breaches the vehicle
-counted (its truth).
+Each row is one flight: the legs' time (vehicle s, takeoff done → goal) and the *lower bound* —
+the time-optimal time of the route the flight planned (its start and every planned step, as
+flown), from rest to rest under the vehicle's limits read back (cruise speed, acceleration, the
+lateral acceleration a turn allows; companion/flight/trajectory.py ``time_optimal_s``) — and
+their ratio; the measured path against that route; the fallbacks to step-by-step cycles
+(``cruise_paused``); the track's least clearance to the raw zones; the mean ground speed; the
+breaches the vehicle counted (its truth).
 """
 
 from __future__ import annotations
@@ -13,10 +18,12 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parent.parent
-LIMIT_MPS = 5.0
 SUITE_FAMILIES = ("sparse", "dense", "corridors", "traps", "mazes")
-PAPER_SEEDS = 3
+SPEEDS_MPS = (3.0, 5.0, 10.0)
+TARGETS = ("pos+vel", "position")
 
 
 def suite_sample(directory: Path, seed: int = 0) -> list[Path]:
@@ -34,9 +41,9 @@ def suite_sample(directory: Path, seed: int = 0) -> list[Path]:
     return out
 
 
-def bench_cruise(quick: bool = False, rate_hz: float = 20.0, speedup: float = 10.0) -> list[dict]:
-    """One row per (map, dialect, seed, pace): continuous flight and step by step, side by side
-    (the planner's and the mock vehicle's seed; the paper maps with :data:`PAPER_SEEDS` seeds)."""
+def bench_cruise(quick: bool = False, rate_hz: float = 20.0, speedup: float = 10.0,
+                 speeds: tuple[float, ...] = SPEEDS_MPS, targets: tuple[str, ...] = TARGETS) -> list[dict]:
+    """One row per (map, dialect, speed, target type); seed 0 for the planner and the mock."""
     import tempfile
 
     rows: list[dict] = []
@@ -44,17 +51,34 @@ def bench_cruise(quick: bool = False, rate_hz: float = 20.0, speedup: float = 10
         maps = [ROOT / "geofences" / "map1.json", ROOT / "geofences" / "map2.json"]
         if not quick:
             maps += suite_sample(Path(tmp))
-        dialects = ("ardupilot",) if quick else ("ardupilot", "px4")
         for m in maps:
-            seeds = range(1 if quick or m.parent.name != "geofences" else PAPER_SEEDS)
-            for d in dialects:
-                for seed in seeds:
-                    for continuous in (True, False):
-                        rows.append(_fly(m, d, seed, continuous, rate_hz, speedup))
+            for d in ("ardupilot", "px4"):
+                for speed in speeds:
+                    for target in targets:
+                        rows.append(_fly(m, d, speed, target, rate_hz, speedup))
     return rows
 
 
-def _fly(m: Path, d: str, seed: int, continuous: bool, rate_hz: float, speedup: float) -> dict:
+def route_of(flight) -> np.ndarray:
+    """(K, 2) the route a flight planned: where its track starts, then every planned step."""
+    start = flight.track_ne[:1] if len(flight.track_ne) else np.zeros((0, 2))
+    return np.vstack([start, np.asarray(flight.targets_ne, dtype=float).reshape(-1, 2)])
+
+
+def lower_bound_s(flight) -> float:
+    """The time-optimal time (s) of the flight's planned route under the limits its ``pace``
+    event names (NaN without one: a step-by-step flight)."""
+    from companion.flight.trajectory import Limits, time_optimal_s
+
+    pace = next((e for e in flight.events if e.get("event") == "pace"), None)
+    route = route_of(flight)
+    if pace is None or len(route) < 2:
+        return float("nan")
+    lat = pace.get("lat_accel_mps2") or pace["accel_mps2"]
+    return time_optimal_s(route, Limits(pace["speed_mps"], pace["accel_mps2"], lat))
+
+
+def _fly(m: Path, d: str, speed: float, target: str, rate_hz: float, speedup: float) -> dict:
     import asyncio
     from dataclasses import replace
 
@@ -62,19 +86,28 @@ def _fly(m: Path, d: str, seed: int, continuous: bool, rate_hz: float, speedup: 
     from companion.app.demo import run_demo
     from companion.flight.cruise import CruiseConfig
 
-    cfg = replace(mission_config(rate_hz=rate_hz, time_scale=speedup, seed=seed), cruise=CruiseConfig(continuous=continuous))
-    res = asyncio.run(run_demo(m, d, speedup, mission_cfg=cfg, vehicle_overrides={"seed": seed}))
-    sm = res.flight.summary()
-    return {"map": m.stem, "dialect": d, "seed": seed, "pace": "continuous" if continuous else "step by step",
-            "exit": res.exit_code, "legs_s": sm["takeoff_to_arrival_s"], "mean_mps": sm["mean_speed_mps"],
-            "share": sm["mean_speed_mps"] / LIMIT_MPS, "min_clear_m": sm["min_clearance_m"], "breaches": res.breaches,
-            "path_m": sm["path_length_m"], "cycles": sm["planning_cycles"]}
+    cruise = CruiseConfig(speed_mps=speed, feed_forward=target == "pos+vel")
+    cfg = replace(mission_config(rate_hz=rate_hz, time_scale=speedup, seed=0), cruise=cruise)
+    res = asyncio.run(run_demo(m, d, speedup, mission_cfg=cfg, vehicle_overrides={"seed": 0}))
+    f = res.flight
+    sm = f.summary()
+    route = route_of(f)
+    route_m = float(np.sum(np.hypot(*np.diff(route, axis=0).T))) if len(route) > 1 else float("nan")
+    bound = lower_bound_s(f)
+    legs = sm["takeoff_to_arrival_s"]
+    ok = legs is not None and np.isfinite(legs) and np.isfinite(bound) and bound > 0
+    return {"map": m.stem, "dialect": d, "speed_mps": speed, "target": target, "exit": res.exit_code,
+            "legs_s": legs, "bound_s": round(bound, 1), "ratio": round(legs / bound, 2) if ok else float("nan"),
+            "path_m": sm["path_length_m"], "route_m": round(route_m, 1),
+            "path_ratio": round(sm["path_length_m"] / route_m, 3) if sm["path_length_m"] and route_m > 0 else float("nan"),
+            "fallbacks": sum(1 for e in f.events if e.get("event") == "cruise_paused"),
+            "min_clear_m": sm["min_clearance_m"], "mean_mps": sm["mean_speed_mps"], "breaches": res.breaches,
+            "cycles": sm["planning_cycles"]}
 
 
 def run_cruise_bench(quick: bool = False, json_out: str | None = None) -> int:
-    """Print the table (and write ``json_out``); exit 0 when every continuous flight on the paper
-    maps reached its goal with no breach, 1 otherwise (a measurement, not a test)."""
-    import math
+    """Print the table (and write ``json_out``); exit 0 when every flight on the paper maps reached
+    its goal with no breach, 1 otherwise (a measurement, not a test)."""
     import platform
     import statistics
     import sys
@@ -87,26 +120,27 @@ def run_cruise_bench(quick: bool = False, json_out: str | None = None) -> int:
 
         check_output_path(json_out, "--json")
     rows = bench_cruise(quick)
-    con = Console() if sys.stdout.isatty() else Console(width=160)
-    t = Table(title=f"continuous flight beside step by step, mock vehicle (realistic tracking), --rate 20, speedup 10 "
+    con = Console() if sys.stdout.isatty() else Console(width=170)
+    t = Table(title=f"continuous flight against the time-optimal time of its route, mock vehicle, --rate 20, speedup 10 "
                     f"({platform.processor() or platform.machine()}, {platform.python_version()})")
-    for c in ("map", "dialect", "seed", "pace", "exit", "legs s", "mean m/s", "% of 5 m/s", "min clear m", "breaches",
-              "path m", "steps"):
+    for c in ("map", "dialect", "m/s", "target", "exit", "legs s", "bound s", "ratio", "path m", "route m", "path/route",
+              "fallbacks", "min clear m", "mean m/s", "breaches"):
         t.add_column(c, justify="right")
     for r in rows:
-        t.add_row(r["map"], r["dialect"], str(r["seed"]), r["pace"], str(r["exit"]), f"{r['legs_s']}", f"{r['mean_mps']:.2f}",
-                  f"{100 * r['share']:.0f}", f"{r['min_clear_m']}", str(r["breaches"]), f"{r['path_m']}", str(r["cycles"]))
+        t.add_row(r["map"], r["dialect"], f"{r['speed_mps']:g}", r["target"], str(r["exit"]), f"{r['legs_s']}",
+                  f"{r['bound_s']}", f"{r['ratio']}", f"{r['path_m']}", f"{r['route_m']}", f"{r['path_ratio']}",
+                  str(r["fallbacks"]), f"{r['min_clear_m']}", f"{r['mean_mps']}", str(r["breaches"]))
     con.print(t)
-    for m in sorted({r["map"] for r in rows}):
-        for d in sorted({r["dialect"] for r in rows}):
-            cont = [r["legs_s"] for r in rows if r["map"] == m and r["dialect"] == d and r["pace"] == "continuous"]
-            step = [r["legs_s"] for r in rows if r["map"] == m and r["dialect"] == d and r["pace"] != "continuous"]
-            if cont and step and all(math.isfinite(x) and x > 0 for x in cont + step):
-                a, b = statistics.median(cont), statistics.median(step)
-                con.print(f"{m} {d}: takeoff → arrival {a} s continuous vs {b} s step by step (medians of {len(cont)}: "
-                          f"{a / b:.2f}x)")
+    for target in sorted({r["target"] for r in rows}):
+        for speed in sorted({r["speed_mps"] for r in rows}):
+            sel = [r for r in rows if r["target"] == target and r["speed_mps"] == speed and r["ratio"] == r["ratio"]]
+            if sel:
+                con.print(f"{target} at {speed:g} m/s: time / bound median {statistics.median(r['ratio'] for r in sel):.2f} "
+                          f"(worst {max(r['ratio'] for r in sel):.2f}), path / route worst "
+                          f"{max(r['path_ratio'] for r in sel):.3f}, fallbacks {sum(r['fallbacks'] for r in sel)} "
+                          f"over {len(sel)} flights")
     if json_out is not None:
         with open(json_out, "w", encoding="utf-8") as f:
             json.dump(rows, f, indent=1)
-    paper = [r for r in rows if r["pace"] == "continuous" and r["map"] in ("map1", "map2")]
+    paper = [r for r in rows if r["map"] in ("map1", "map2")]
     return 0 if all(r["exit"] == 0 and r["breaches"] == 0 for r in paper) else 1

@@ -81,7 +81,8 @@ def bench(
     `fleet` flies the shipped and random fleet scenarios, `fleet-scale` 2..20 vehicles (setpoint streams, planning, CPU);
     `known` plans suite maps with every fence known against the exact optimum (the route and the old cABC steps side by side),
     `scale` plans maps of 20 to 10 000 zones (plan time, peak memory, flight step, fitted exponents);
-    `cruise` flies the paper maps and a suite sample continuously beside step by step (legs' time, mean speed, clearance).
+    `cruise` flies the paper maps and a suite sample continuously at 3, 5 and 10 m/s, both dialects, position + velocity
+    and position-only targets: time against the time-optimal time of the planned route, path against the route, fallbacks, clearance.
 
     soak/fuzz/sensed exit 0 when nothing crashed, hung, hid a breach or changed target; 1 otherwise; 2 on bad input."""
     from companion.app.output import error
