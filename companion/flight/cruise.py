@@ -8,12 +8,13 @@ along the planned route, and the vehicle never has a target it could not stop at
 braking. Every carrot is a *position-only* target (type mask 3576) on the route: a lost link
 leaves the vehicle holding a point whose straight segment from it was checked clear.
 
-Why not position + velocity feed-forward (type mask 3520)? Both autopilots honour it in their
-guided modes — ArduCopter GUIDED (``SubMode::PosVelAccel``) moves the target along the given
-velocity itself until ``GUID_TIMEOUT`` (3 s) and only then zeroes it; PX4 OFFBOARD adds the
-velocity to its position loop's output. So after a lost link a feed-forward target keeps the
-vehicle flying, for up to 15 m at 5 m/s on ArduPilot, past the last point that was checked: the
-carrot gets the same cruise speed without that.
+Since issue 24 these carrots are the fallback target type (``CruiseConfig.feed_forward=False``):
+the default streams the timed trajectory's position + velocity (type mask 3520,
+companion/flight/trajectory.py and cruise_loop.py), whose velocity feed-forward keeps the target
+next to the vehicle — a position-only target must lead by about v²/a to reach v (ArduCopter's
+shaper: 40 m at 10 m/s on SITL, cutting a corner by 10.5 m). What a velocity commits the vehicle
+to when the stream stops (ArduCopter advances it for GUID_TIMEOUT) is bounded in the profile.
+With carrots, the lead follows the trajectory's speed, so they too slow before a corner.
 
 Slower near zones and in turns (:func:`pick_lead`): among the leads whose straight segment from
 the measured position is clear of the inflated zones, the longest is taken whose turn keeps the
