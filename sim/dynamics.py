@@ -72,6 +72,7 @@ class GoTo:
     vn_ff_mps: float = 0.0
     ve_ff_mps: float = 0.0
     t_set_s: float = -1.0
+    smooth: bool = False   # PX4 AUTO modes: the navigator's target, jerk-limited (sim/physics/shaper.py)
 
 
 @dataclass(frozen=True, slots=True)
@@ -82,6 +83,8 @@ class Velocity:
     ve_mps: float
     vd_mps: float
     yaw_rad: float | None = None
+    accel_mps2: float | None = None   # a mode's own deceleration (ArduCopter BRAKE)
+    reinit: bool = False              # the mode starts its controller afresh (init_NE_controller)
 
 
 @dataclass(frozen=True, slots=True)
@@ -91,6 +94,7 @@ class Land:
     north_m: float
     east_m: float
     speed_mps: float | None = None
+    smooth: bool = False
 
 
 Command = Idle | GoTo | Velocity | Land
@@ -177,12 +181,15 @@ def step(s: PointMass, cmd: Command, limits: Limits, dt_s: float,
     vd = _toward(s.vd_mps, vd_des, limits.max_accel_v_mps2 * dt_s)
     if motion is not None:
         if isinstance(cmd, Velocity):
-            target = HorizontalTarget(s.north_m, s.east_m, vn_des, ve_des, vmax_h, velocity_only=True)
+            target = HorizontalTarget(s.north_m, s.east_m, vn_des, ve_des, vmax_h, velocity_only=True,
+                                      accel_mps2=cmd.accel_mps2, reinit=cmd.reinit)
         elif isinstance(cmd, GoTo):
-            target = HorizontalTarget(cmd.north_m, cmd.east_m, cmd.vn_ff_mps, cmd.ve_ff_mps, vmax_h,
-                                      t_set_s=cmd.t_set_s)
+            target = HorizontalTarget(cmd.north_m, cmd.east_m, cmd.vn_ff_mps, cmd.ve_ff_mps,
+                                      cmd.speed_h_mps if cmd.smooth else vmax_h, t_set_s=cmd.t_set_s,
+                                      smooth=cmd.smooth)
         else:  # Land: hold the point while descending
-            target = HorizontalTarget(cmd.north_m, cmd.east_m, speed_mps=vmax_h)
+            target = HorizontalTarget(cmd.north_m, cmd.east_m, speed_mps=None if cmd.smooth else vmax_h,
+                                      smooth=cmd.smooth)
         n, e, vn, ve = motion.step(target, s.north_m, s.east_m, s.vn_mps, s.ve_mps)
         d = s.down_m + vd * dt_s
         if d >= 0.0:

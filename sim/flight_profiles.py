@@ -17,7 +17,7 @@ passes the state, `shape()` returns the command to integrate.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Protocol
 
 from . import dynamics as dyn
@@ -93,10 +93,8 @@ class Shaper:
         if pm.on_ground or not self._tracker.active:
             return cmd
         wn, we = self._tracker.wander_ne_m
-        if isinstance(cmd, dyn.GoTo):
-            return dyn.GoTo(cmd.north_m + wn, cmd.east_m + we, cmd.down_m, cmd.yaw_rad, cmd.speed_h_mps)
-        if isinstance(cmd, dyn.Land):
-            return dyn.Land(cmd.north_m + wn, cmd.east_m + we, cmd.speed_mps)
+        if isinstance(cmd, (dyn.GoTo, dyn.Land)):
+            return replace(cmd, north_m=cmd.north_m + wn, east_m=cmd.east_m + we)
         return cmd
 
     def _ardupilot(self, x: ShapeInputs, cmd: dyn.Command) -> dyn.Command:
@@ -115,5 +113,5 @@ class Shaper:
             self.stick_descent = True
             return dyn.Land(cmd.north_m, cmd.east_m, self.pilot_descent_mps())
         if isinstance(cmd, dyn.Land) and cmd.speed_mps is None:
-            return dyn.Land(cmd.north_m, cmd.east_m, self.land_speed_mps(-pm.down_m))
+            return replace(cmd, speed_mps=self.land_speed_mps(-pm.down_m))
         return cmd

@@ -7,6 +7,7 @@ Local NED metres relative to home, m/s; the command is shaped by sim/flight_prof
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -48,7 +49,21 @@ def current_limits(v: MockVehicle) -> dyn.Limits:
     return v._limits
 
 
+#: ArduCopter BRAKE's deceleration (config.h BRAKE_MODE_DECEL_RATE, 750 cm/s²)
+BRAKE_MODE_DECEL_MPS2 = 7.5
+
+
 def controller(v: MockVehicle, t: float) -> dyn.Command:
+    """The command for this step, as the autopilot's mode flies it. PX4's AUTO modes smooth their
+    targets (the navigator's flight tasks); OFFBOARD and ArduCopter's modes do not."""
+    cmd = _mode_command(v, t)
+    if v.dialect.is_px4 and isinstance(cmd, (dyn.GoTo, dyn.Land)) and v._armed \
+            and v.dialect.behaviour(v._mode) != GUIDED:
+        return replace(cmd, smooth=True)
+    return cmd
+
+
+def _mode_command(v: MockVehicle, t: float) -> dyn.Command:
     pm = v._pm
     if not v._armed:
         return dyn.Idle()
@@ -59,6 +74,8 @@ def controller(v: MockVehicle, t: float) -> dyn.Command:
             return dyn.GoTo(hn, he, -v._takeoff_alt_m)
     if beh == HOLD:
         hn, he, hd = v._hold_point
+        if v._mode == "BRAKE" and not v.dialect.is_px4:  # ModeBrake: the velocity to zero at 7.5 m/s²
+            return dyn.Velocity(0.0, 0.0, 0.0, None, BRAKE_MODE_DECEL_MPS2, reinit=True)
         return dyn.GoTo(hn, he, hd)
     if beh == LAND:
         hn, he, _ = v._hold_point
@@ -85,7 +102,9 @@ def controller(v: MockVehicle, t: float) -> dyn.Command:
     # The position controller acts on the EKF's estimate, not the truth: during a GPS glitch the
     # estimate is off by the glitch, and the vehicle flies so that the *estimate* reaches the target.
     dn, de = v.faults.gps_offset_ne_m(t)
-    return dyn.GoTo(tg.n - dn, tg.e - de, tg.d, yaw)
+    ff = not tg.type_mask & 0b111000  # a position + velocity setpoint: its velocity is feed-forward
+    return dyn.GoTo(tg.n - dn, tg.e - de, tg.d, yaw, vn_ff_mps=tg.vn if ff else 0.0, ve_ff_mps=tg.ve if ff else 0.0,
+                    t_set_s=tg.t_s)
 
 
 def auto_yaw(v: MockVehicle) -> float | None:

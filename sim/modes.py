@@ -14,6 +14,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from . import guidance, telemetry
 from .dialects import GUIDED, LAND, MISSION, RTL, TAKEOFF
+from .physics.position_control import PX4_NAVIGATOR_REACTION_S, PX4Gains
+from .physics.shaper import stopping_point as smoothed_stop
 from .state import LANDED_IN_AIR, LANDED_LANDING, LANDED_ON_GROUND, LANDED_TAKEOFF, Target
 
 if TYPE_CHECKING:
@@ -47,11 +49,17 @@ def capture_hold(v: MockVehicle, stopping_point: bool = False) -> None:
         v._hold_point = (pm.north_m, pm.east_m, pm.down_m)
         return
     lim = v._limits
-    k_h = 1.0 / (2.0 * lim.max_accel_h_mps2)
     k_v = 1.0 / (2.0 * lim.max_accel_v_mps2)
-    sp_h = math.hypot(pm.vn_mps, pm.ve_mps)
     d = pm.down_m + pm.vd_mps * abs(pm.vd_mps) * k_v
-    v._hold_point = (pm.north_m + pm.vn_mps * sp_h * k_h, pm.east_m + pm.ve_mps * sp_h * k_h, min(d, 0.0))
+    if v.dialect.is_px4:  # the navigator's hold: where its smoothed stop ends (fitted, sim/physics)
+        g = PX4Gains.from_params(v.params)
+        n, e = smoothed_stop(pm.north_m, pm.east_m, pm.vn_mps, pm.ve_mps, g.accel_mps2, g.jerk_mps3,
+                              PX4_NAVIGATOR_REACTION_S)
+    else:
+        k_h = 1.0 / (2.0 * lim.max_accel_h_mps2)
+        sp_h = math.hypot(pm.vn_mps, pm.ve_mps)
+        n, e = pm.north_m + pm.vn_mps * sp_h * k_h, pm.east_m + pm.ve_mps * sp_h * k_h
+    v._hold_point = (n, e, min(d, 0.0))
 
 
 def set_mode(v: MockVehicle, mode: str, reason: str = "") -> None:

@@ -223,11 +223,12 @@ def gen_local_position_ned(v: MockVehicle) -> Any:
 
 
 def gen_attitude(v: MockVehicle) -> Any:
+    """ATTITUDE: the airframe's lean (sim/physics/airframe.py) in the body frame at its yaw —
+    nose down to accelerate forward, right side down to accelerate right; level on the ground."""
     pm = v._pm
-    # small-angle tilt from the commanded acceleration is not tracked; report tilt from velocity (cosmetic)
+    tn, te = (0.0, 0.0) if pm.on_ground else v._motion.airframe.tilt_ne_rad
     c, s = math.cos(pm.yaw_rad), math.sin(pm.yaw_rad)
-    fwd, right = c * pm.vn_mps + s * pm.ve_mps, -s * pm.vn_mps + c * pm.ve_mps
-    pitch, roll = -0.03 * fwd, 0.03 * right
+    pitch, roll = -(c * tn + s * te), -s * tn + c * te
     yaw = (pm.yaw_rad + math.pi) % (2 * math.pi) - math.pi
     return v._mav.attitude_encode(boot_ms(v), roll, pitch, yaw, 0.0, 0.0, 0.0)
 

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from sim.physics.trace_replay import errors, figures, load_trace, replay
 
-REPLAYED_KINDS = ("step", "carrot", "posvel", "ff", "brake_target", "brake_5", "brake_10", "geofence_ff", "wind8")
+REPLAYED_KINDS = ("step", "carrot", "posvel", "ff", "brake", "geofence_ff", "wind8", "loiter", "land")
 
 
 def main(argv: list[str]) -> int:

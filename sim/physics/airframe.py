@@ -101,6 +101,11 @@ class Airframe:
         """The lean of the thrust now (rad)."""
         return math.hypot(self._tilt_n, self._tilt_e)
 
+    @property
+    def tilt_ne_rad(self) -> tuple[float, float]:
+        """The lean as a vector (rad): towards north, towards east."""
+        return self._tilt_n, self._tilt_e
+
 
 def _tilt_of(an: float, ae: float) -> tuple[float, float]:
     a = math.hypot(an, ae)

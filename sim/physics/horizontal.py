@@ -13,7 +13,6 @@ motion as they change a real vehicle's.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from typing import Any, Protocol
 
@@ -105,14 +104,3 @@ def motion_for(dialect: str, params: ParamReader, wind: Wind | None, dt_s: float
                                 gains_from=PX4Gains.from_params)
     return HorizontalMotion(ArduCopterPositionControl(ArduCopterGains.from_params(params)), ARDUCOPTER_AIRFRAME,
                             wind, dt_s, gains_from=ArduCopterGains.from_params)
-
-
-def stopping_distance_m(speed_mps: float, accel_mps2: float, jerk_mps3: float) -> float:
-    """Distance a jerk- and acceleration-limited stop from ``speed_mps`` takes (m), no delay."""
-    if speed_mps <= 0.0:
-        return 0.0
-    t_j = accel_mps2 / jerk_mps3
-    if speed_mps <= accel_mps2 * t_j:  # never reaches full deceleration
-        t = 2.0 * math.sqrt(speed_mps / jerk_mps3)
-        return speed_mps * t / 2.0
-    return speed_mps * speed_mps / (2.0 * accel_mps2) + speed_mps * t_j / 2.0

@@ -28,8 +28,12 @@ import math
 from dataclasses import dataclass
 from typing import Protocol
 
+from .shaper import KinematicShaper, limit, sqrt_controller_2d
+
 GRAVITY_MPS2 = 9.80665
-CORNER_ACCELERATION_RATIO = 1.0 / math.sqrt(2.0)  # AP_Math/control.h
+#: PX4's AUTO.LOITER / AUTO.LAND hold the point a smoothed stop ends at, reached this much later
+#: than a stop from the switch would: fitted to PX4 SIH (loiter from 9.7 m/s held 21.8 m on)
+PX4_NAVIGATOR_REACTION_S = 0.15
 
 
 class ParamReader(Protocol):
@@ -52,6 +56,9 @@ class HorizontalTarget:
     speed_mps: float | None = None
     velocity_only: bool = False   # a velocity target: no position to hold (ArduCopter input_vel_accel)
     t_set_s: float = -1.0         # when the autopilot received it (< 0: compare by value)
+    accel_mps2: float | None = None   # a mode's own acceleration limit (ArduCopter BRAKE 7.5 m/s²)
+    smooth: bool = False          # PX4 AUTO modes: the navigator's target through the jerk-limited smoother
+    reinit: bool = False          # the controller starts afresh from the vehicle's state (a mode's init)
 
     def is_new_after(self, other: HorizontalTarget | None) -> bool:
         """Whether this target replaces ``other`` (a new setpoint, not the same one re-read)."""
@@ -59,43 +66,10 @@ class HorizontalTarget:
             return True
         if self.t_set_s >= 0.0 or other.t_set_s >= 0.0:
             return self.t_set_s != other.t_set_s or self.velocity_only != other.velocity_only
+        if self.velocity_only and other.velocity_only:  # a velocity: its position is only where it is
+            return (self.vn_mps, self.ve_mps, self.accel_mps2, self.reinit) != \
+                (other.vn_mps, other.ve_mps, other.accel_mps2, other.reinit)
         return self != other
-
-
-def sqrt_controller(error: float, p: float, second_ord_lim: float, dt: float) -> float:
-    """AP_Math ``sqrt_controller``: linear near zero, square root beyond ``lim / p²``."""
-    if second_ord_lim <= 0.0:
-        rate = error * p
-    elif p == 0.0:
-        rate = math.copysign(math.sqrt(2.0 * second_ord_lim * abs(error)), error)
-    else:
-        linear_dist = second_ord_lim / (p * p)
-        if error > linear_dist:
-            rate = math.sqrt(2.0 * second_ord_lim * (error - linear_dist / 2.0))
-        elif error < -linear_dist:
-            rate = -math.sqrt(2.0 * second_ord_lim * (-error - linear_dist / 2.0))
-        else:
-            rate = error * p
-    if dt > 0.0:
-        cap = abs(error) / dt
-        rate = max(-cap, min(cap, rate))
-    return rate
-
-
-def _sqrt_controller_2d(en: float, ee: float, p: float, lim: float, dt: float) -> tuple[float, float]:
-    length = math.hypot(en, ee)
-    if length <= 0.0:
-        return 0.0, 0.0
-    k = sqrt_controller(length, p, lim, dt) / length
-    return en * k, ee * k
-
-
-def _limit(n: float, e: float, length: float) -> tuple[float, float]:
-    m = math.hypot(n, e)
-    if m > length > 0.0 or (length <= 0.0 and m > 0.0):
-        k = length / m if length > 0.0 else 0.0
-        return n * k, e * k
-    return n, e
 
 
 def limit_accel_xy(vn: float, ve: float, an: float, ae: float, accel_max: float) -> tuple[float, float, bool]:
@@ -104,7 +78,7 @@ def limit_accel_xy(vn: float, ve: float, an: float, ae: float, accel_max: float)
         return an, ae, False
     speed = math.hypot(vn, ve)
     if speed <= 0.0:
-        n, e = _limit(an, ae, accel_max)
+        n, e = limit(an, ae, accel_max)
         return n, e, True
     un, ue = vn / speed, ve / speed
     along = un * an + ue * ae
@@ -172,12 +146,7 @@ class ArduCopterPositionControl:
 
     def __init__(self, gains: ArduCopterGains):
         self.gains = gains
-        self._target: HorizontalTarget | None = None
-        self._tn = self._te = 0.0          # the input target, advanced by its velocity
-        self._tvn = self._tve = 0.0
-        self._pn = self._pe = 0.0          # desired position / velocity / acceleration (shaper)
-        self._vn = self._ve = 0.0
-        self._an = self._ae = 0.0
+        self.shaper = KinematicShaper()
         self._in = self._ie = 0.0          # velocity integrator (m/s²)
         self._en = self._ee = 0.0          # filtered velocity error
         self._dn = self._de = 0.0          # filtered derivative
@@ -185,21 +154,14 @@ class ArduCopterPositionControl:
         self._limit_n = self._limit_e = 0.0
         self._active = False
 
-    @property
-    def desired_ne(self) -> tuple[float, float]:
-        """The shaper's desired position now (NE m)."""
-        return self._pn, self._pe
-
     def reset(self, pn: float, pe: float, vn: float, ve: float, trim_n: float = 0.0, trim_e: float = 0.0) -> None:
         """``init_NE_controller``: the desired state starts at the vehicle's; the integrator holds
         ``trim`` (m/s²: what holds the vehicle against the air when it starts already flying)."""
-        self._pn, self._pe, self._vn, self._ve = pn, pe, vn, ve
-        self._an = self._ae = 0.0
+        self.shaper.reset(pn, pe, vn, ve)
         self._in, self._ie = trim_n, trim_e
         self._limit_n = self._limit_e = 0.0
         self._en = self._ee = 0.0
         self._dn = self._de = 0.0
-        self._target = None
         self._active = True
 
     def update(self, target: HorizontalTarget, pn: float, pe: float, vn: float, ve: float,
@@ -208,45 +170,17 @@ class ArduCopterPositionControl:
         g = self.gains
         if not self._active:
             self.reset(pn, pe, vn, ve)
-        if target.is_new_after(self._target):
-            self._tn, self._te = target.north_m, target.east_m
-            self._tvn, self._tve = target.vn_mps, target.ve_mps
-        elif target.t_set_s < 0.0 and not target.velocity_only:
-            self._tn, self._te = target.north_m, target.east_m  # a hold point re-read each loop
-        self._target = target
-        if target_age_s > g.guid_timeout_s:  # ModeGuided: a stale pos-vel target loses its velocity
-            self._tvn = self._tve = 0.0
+        if target.reinit and target.is_new_after(self.shaper.target):
+            self.reset(pn, pe, vn, ve, self._in, self._ie)  # a mode's init_NE_controller
         speed = g.speed_mps if target.speed_mps is None else max(0.2, min(50.0, target.speed_mps))
-        # update_pos_vel_accel_xy of the desired state (predicted on by its own vel / accel): while
-        # the output is limited it does not run further from the vehicle than it already is
-        dpn = self._vn * dt + 0.5 * self._an * dt * dt
-        dpe = self._ve * dt + 0.5 * self._ae * dt * dt
-        ln, le = self._limit_n, self._limit_e
-        if (ln or le) and dpn * ln + dpe * le > 0.0 and (self._pn - pn) * ln + (self._pe - pe) * le > 0.0:
-            dpn = dpe = 0.0
-        self._pn += dpn
-        self._pe += dpe
-        dvn, dve = self._an * dt, self._ae * dt
-        if (ln or le) and dvn * ln + dve * le > 0.0 and self._en * ln + self._ee * le > 0.0:
-            dvn = dve = 0.0
-        self._vn += dvn
-        self._ve += dve
-        # shape_pos_vel_accel_xy(target pos, target vel, accel 0, desired ..., limit_total=False)
-        if target.velocity_only:  # input_vel_accel_NE: the velocity shaped, no position target
-            vtn, vte = _limit(self._tvn, self._tve, speed)
-            self._shape_vel_accel(vtn, vte, g.accel_mps2, g.jerk_mps3, dt)
-        else:
-            kpv = 0.5 * g.jerk_mps3 / g.accel_mps2
-            vtn, vte = _sqrt_controller_2d(self._tn - self._pn, self._te - self._pe, kpv, 0.5 * g.accel_mps2, dt)
-            vtn, vte = _limit(vtn, vte, speed)
-            vtn, vte = vtn + self._tvn, vte + self._tve
-            self._shape_vel_accel(vtn, vte, g.accel_mps2, g.jerk_mps3, dt)
-            # the target itself moves on with its velocity (guided_pos_target)
-            self._tn += self._tvn * dt
-            self._te += self._tve * dt
+        accel = g.accel_mps2 if target.accel_mps2 is None else max(0.2, target.accel_mps2)
+        sh = self.shaper
+        sh.step(target, speed, accel, g.jerk_mps3, dt, (self._limit_n, self._limit_e),
+                (sh.pn - pn, sh.pe - pe), (self._en, self._ee),
+                drop_velocity=target_age_s > g.guid_timeout_s)  # ModeGuided: a stale pos-vel target stops
         # update_NE_controller: position P (sqrt controller) → velocity PID → lean-angle limit
-        cvn, cve = _sqrt_controller_2d(self._pn - pn, self._pe - pe, g.pos_p, g.accel_mps2, dt)
-        vsn, vse = cvn + self._vn, cve + self._ve
+        cvn, cve = sqrt_controller_2d(sh.pn - pn, sh.pe - pe, g.pos_p, accel, dt)
+        vsn, vse = cvn + sh.vn, cve + sh.ve
         a_e = _lowpass_alpha(g.filt_e_hz, dt)
         en_new, ee_new = vsn - vn, vse - ve
         en_prev, ee_prev = self._en, self._ee
@@ -258,43 +192,20 @@ class ArduCopterPositionControl:
         if not self._limited or (self._en * self._in + self._ee * self._ie) < 0.0:
             self._in += self._en * g.vel_i * dt
             self._ie += self._ee * g.vel_i * dt
-            self._in, self._ie = _limit(self._in, self._ie, g.vel_imax_mps2)
-        an = g.vel_p * self._en + self._in + g.vel_d * self._dn + self._an
-        ae = g.vel_p * self._ee + self._ie + g.vel_d * self._de + self._ae
+            self._in, self._ie = limit(self._in, self._ie, g.vel_imax_mps2)
+        an = g.vel_p * self._en + self._in + g.vel_d * self._dn + sh.an
+        ae = g.vel_p * self._ee + self._ie + g.vel_d * self._de + sh.ae
         accel_max = GRAVITY_MPS2 * math.tan(g.angle_max_rad)
         self._limit_n, self._limit_e = an, ae  # _limit_vector: the unbounded demand while limited
-        an, ae, self._limited = limit_accel_xy(self._vn, self._ve, an, ae, accel_max)
+        an, ae, self._limited = limit_accel_xy(sh.vn, sh.ve, an, ae, accel_max)
         if not self._limited:
             self._limit_n = self._limit_e = 0.0
         return an, ae, self._limited
 
-    def _shape_vel_accel(self, vin: float, vie: float, accel_max: float, jerk_max: float, dt: float) -> None:
-        """AP_Math ``shape_vel_accel_xy`` on the desired velocity / acceleration (accel input 0)."""
-        kpa = jerk_max / accel_max
-        atn, ate = _sqrt_controller_2d(vin - self._vn, vie - self._ve, kpa, jerk_max, dt)
-        speed_in = math.hypot(vin, vie)
-        if speed_in <= 0.0:
-            atn, ate = _limit(atn, ate, accel_max)
-        else:
-            un, ue = vin / speed_in, vie / speed_in
-            along = un * atn + ue * ate
-            cn, ce = atn - un * along, ate - ue * along
-            if along * along <= cn * cn + ce * ce:
-                atn, ate = _limit(atn, ate, accel_max)
-            else:
-                cn, ce = _limit(cn, ce, CORNER_ACCELERATION_RATIO * accel_max)
-                lim = math.sqrt(max(0.0, accel_max * accel_max - (cn * cn + ce * ce)))
-                along = max(-lim, min(lim, along))
-                atn, ate = cn + un * along, ce + ue * along
-        # shape_accel_xy: jerk limit on the change
-        dn, de = _limit(atn - self._an, ate - self._ae, jerk_max * dt)
-        self._an += dn
-        self._ae += de
-
 
 @dataclass(frozen=True, slots=True)
 class PX4Gains:
-    """PositionControl's horizontal constants (SI units)."""
+    """PositionControl's horizontal constants, and the AUTO modes' smoothing limits (SI units)."""
 
     vel_max_mps: float = 12.0        # MPC_XY_VEL_MAX
     pos_p: float = 0.95              # MPC_XY_P
@@ -302,6 +213,9 @@ class PX4Gains:
     vel_i: float = 0.4               # MPC_XY_VEL_I_ACC
     vel_d: float = 0.2               # MPC_XY_VEL_D_ACC
     tilt_max_rad: float = math.radians(45.0)    # MPC_TILTMAX_AIR
+    cruise_mps: float = 5.0          # MPC_XY_CRUISE (AUTO)
+    accel_mps2: float = 3.0          # MPC_ACC_HOR (AUTO)
+    jerk_mps3: float = 4.0           # MPC_JERK_AUTO
 
     @classmethod
     def from_params(cls, params: ParamReader) -> PX4Gains:
@@ -315,14 +229,20 @@ class PX4Gains:
         return cls(vel_max_mps=max(0.2, get("MPC_XY_VEL_MAX", d.vel_max_mps)), pos_p=get("MPC_XY_P", d.pos_p),
                    vel_p=get("MPC_XY_VEL_P_ACC", d.vel_p), vel_i=get("MPC_XY_VEL_I_ACC", d.vel_i),
                    vel_d=get("MPC_XY_VEL_D_ACC", d.vel_d),
-                   tilt_max_rad=math.radians(max(10.0, min(89.0, get("MPC_TILTMAX_AIR", 45.0)))))
+                   tilt_max_rad=math.radians(max(10.0, min(89.0, get("MPC_TILTMAX_AIR", 45.0)))),
+                   cruise_mps=max(0.2, get("MPC_XY_CRUISE", d.cruise_mps)),
+                   accel_mps2=max(0.2, get("MPC_ACC_HOR", d.accel_mps2)),
+                   jerk_mps3=max(0.2, get("MPC_JERK_AUTO", d.jerk_mps3)))
 
 
 class PX4PositionControl:
-    """PX4 ``PositionControl`` (horizontal) fed by OFFBOARD trajectory setpoints. Owns its state."""
+    """PX4 ``PositionControl`` (horizontal): OFFBOARD setpoints as they come, AUTO modes' targets
+    through the jerk-limited smoother (position, velocity and acceleration feed-forward). Owns its state."""
 
     def __init__(self, gains: PX4Gains):
         self.gains = gains
+        self.shaper = KinematicShaper()
+        self._smoothing = False
         self._in = self._ie = 0.0
         self._prev_vn: float | None = None
         self._prev_ve = 0.0
@@ -333,17 +253,33 @@ class PX4PositionControl:
         self._in, self._ie = trim_n, trim_e
         self._prev_vn, self._prev_ve = vn, ve
         self._dvn = self._dve = 0.0
+        self._smoothing = False
 
     def update(self, target: HorizontalTarget, pn: float, pe: float, vn: float, ve: float,
                dt: float, target_age_s: float = 0.0) -> tuple[float, float, bool]:
         """One loop: the acceleration asked of the airframe (NE m/s²) and whether it is limited."""
         g = self.gains
-        vmax = g.vel_max_mps if target.speed_mps is None else max(0.2, min(g.vel_max_mps, target.speed_mps))
-        if target.velocity_only:
-            vsn, vse = _limit(target.vn_mps, target.ve_mps, vmax)
+        acc_ff_n = acc_ff_e = 0.0
+        if target.smooth:
+            if not self._smoothing:
+                self.shaper.reset(pn, pe, vn, ve)
+                self._smoothing = True
+            speed = min(g.vel_max_mps, g.cruise_mps if target.speed_mps is None else target.speed_mps)
+            sh = self.shaper
+            sh.step(target, speed, g.accel_mps2, g.jerk_mps3, dt)
+            spn, spe, ffn, ffe, vmax = sh.pn, sh.pe, sh.vn, sh.ve, g.vel_max_mps
+            acc_ff_n, acc_ff_e = sh.an, sh.ae
+            velocity_only = False
         else:
-            ppn, ppe = (target.north_m - pn) * g.pos_p, (target.east_m - pe) * g.pos_p
-            vsn, vse = _constrain_xy(ppn, ppe, target.vn_mps, target.ve_mps, vmax)
+            self._smoothing = False
+            spn, spe, ffn, ffe = target.north_m, target.east_m, target.vn_mps, target.ve_mps
+            vmax = g.vel_max_mps if target.speed_mps is None else max(0.2, min(g.vel_max_mps, target.speed_mps))
+            velocity_only = target.velocity_only
+        if velocity_only:
+            vsn, vse = limit(ffn, ffe, vmax)
+        else:
+            ppn, ppe = (spn - pn) * g.pos_p, (spe - pe) * g.pos_p
+            vsn, vse = _constrain_xy(ppn, ppe, ffn, ffe, vmax)
         if self._prev_vn is None:
             self._prev_vn, self._prev_ve = vn, ve
         # vel_dot: PX4 differentiates the (filtered) velocity estimate
@@ -352,19 +288,16 @@ class PX4PositionControl:
         self._dve += ((ve - self._prev_ve) / dt - self._dve) * a_d
         self._prev_vn, self._prev_ve = vn, ve
         en, ee = vsn - vn, vse - ve
-        an = en * g.vel_p + self._in - self._dvn * g.vel_d
-        ae = ee * g.vel_p + self._ie - self._dve * g.vel_d
+        raw_n = en * g.vel_p + self._in - self._dvn * g.vel_d + acc_ff_n
+        raw_e = ee * g.vel_p + self._ie - self._dve * g.vel_d + acc_ff_e
         accel_max = GRAVITY_MPS2 * math.tan(g.tilt_max_rad)
-        limited = an * an + ae * ae > accel_max * accel_max
-        if limited:
-            an, ae = _limit(an, ae, accel_max)
-        # PX4's horizontal anti-windup: the integral only takes the part of the error the
-        # saturated output leaves (arw gain 2 / P)
-        arw = 2.0 / g.vel_p if g.vel_p > 0 else 0.0
-        un = en - arw * ((en * g.vel_p + self._in - self._dvn * g.vel_d) - an) if limited else en
-        ue = ee - arw * ((ee * g.vel_p + self._ie - self._dve * g.vel_d) - ae) if limited else ee
-        self._in += un * g.vel_i * dt
-        self._ie += ue * g.vel_i * dt
+        an, ae = limit(raw_n, raw_e, accel_max)
+        limited = (an, ae) != (raw_n, raw_e)
+        if limited:  # PX4's tracking anti-reset windup (arw gain 2 / P)
+            arw = 2.0 / g.vel_p if g.vel_p > 0 else 0.0
+            en, ee = en - arw * (raw_n - an), ee - arw * (raw_e - ae)
+        self._in += en * g.vel_i * dt
+        self._ie += ee * g.vel_i * dt
         return an, ae, limited
 
 

@@ -19,11 +19,14 @@ from typing import Any
 import numpy as np
 
 from .horizontal import motion_for
-from .position_control import HorizontalTarget
+from .position_control import PX4_NAVIGATOR_REACTION_S, HorizontalTarget, PX4Gains
+from .shaper import stopping_point
 from .wind import Wind, WindConfig
 
 POS_ONLY_MASK_BITS = 0b111000  # velocity ignored
 DT_S = 0.02
+#: ArduCopter BRAKE's deceleration (config.h BRAKE_MODE_DECEL_RATE, 750 cm/s²)
+BRAKE_MODE_DECEL_MPS2 = 7.5
 
 
 @dataclass(frozen=True)
@@ -36,6 +39,17 @@ class Trace:
     setpoints: np.ndarray
     positions: np.ndarray
     t_cmd: float | None = None
+
+    @property
+    def mode_change(self) -> tuple[float, str] | None:
+        """(time, mode) of the trace's switch out of GUIDED / OFFBOARD, if it has one."""
+        h = self.header
+        if self.dialect == "ardupilot" and "BRAKE" in str(h.get("what", "")) and "t_cmd" in h:
+            return float(h["t_cmd"]), "BRAKE"
+        for key, mode in (("loiter_cmd", "AUTO.LOITER"), ("land_cmd", "AUTO.LAND")):
+            if isinstance(h.get(key), dict):
+                return float(h[key]["t"]), mode
+        return None
 
     @property
     def params(self) -> dict[str, float]:
@@ -87,6 +101,7 @@ def replay(trace: Trace, wind: WindConfig | None = None, seed: int = 0) -> np.nd
     t_target = float(t0)
     sps = trace.setpoints
     i_sp = 0
+    change = trace.mode_change
     n, e, vn, ve = float(x0), float(y0), float(vx0), float(vy0)
     out = np.empty((len(pos), 5))
     t = float(t0)
@@ -95,6 +110,10 @@ def replay(trace: Trace, wind: WindConfig | None = None, seed: int = 0) -> np.nd
         while j < len(pos) and pos[j, 0] <= t + 1e-9:
             out[j] = (pos[j, 0], n, e, vn, ve)  # the state at the last step at or before the sample
             j += 1
+        if change is not None and change[0] <= t + 1e-9:
+            target = mode_target(trace.dialect, change[1], trace.params, n, e, vn, ve)
+            change = None
+            i_sp = len(sps)  # the autopilot's own mode flies now: no more setpoints taken
         while i_sp < len(sps) and sps[i_sp, 0] <= t + 1e-9:
             _, mask, x, y, vx, vy = sps[i_sp]
             use_vel = (int(mask) & POS_ONLY_MASK_BITS) == 0
@@ -105,6 +124,20 @@ def replay(trace: Trace, wind: WindConfig | None = None, seed: int = 0) -> np.nd
         n, e, vn, ve = motion.step(target, n, e, vn, ve, target_age_s=t - t_target)
         t += DT_S
     return out
+
+
+def mode_target(dialect: str, mode: str, params: dict[str, float], n: float, e: float, vn: float,
+                ve: float) -> HorizontalTarget:
+    """The horizontal target a mode switch at state (n, e, vn, ve) gives: ArduCopter BRAKE stops
+    the velocity at 7.5 m/s² (ModeBrake); PX4's AUTO.LOITER / AUTO.LAND smooth towards the point
+    where a stop at MPC_ACC_HOR / MPC_JERK_AUTO ends (the navigator's hold / land point)."""
+    if dialect == "ardupilot" and mode == "BRAKE":
+        return HorizontalTarget(n, e, 0.0, 0.0, velocity_only=True, accel_mps2=BRAKE_MODE_DECEL_MPS2, reinit=True)
+    if dialect == "px4":
+        g = PX4Gains.from_params(params)
+        hn, he = stopping_point(n, e, vn, ve, g.accel_mps2, g.jerk_mps3, PX4_NAVIGATOR_REACTION_S)
+        return HorizontalTarget(hn, he, smooth=True)
+    return HorizontalTarget(n, e)
 
 
 @dataclass
@@ -163,9 +196,11 @@ def figures(trace: Trace, track: np.ndarray) -> Figures:
     brake_t = None
     if "v_at_cmd_mps" in h and trace.t_cmd is not None:
         brake_t = trace.t_cmd
-    elif "brake_cmd" in h:
-        bc = h["brake_cmd"]
-        brake_t = float(bc["t"]) if isinstance(bc, dict) and "t" in bc else None
+    else:
+        for key in ("brake_cmd", "loiter_cmd", "land_cmd"):
+            bc = h.get(key)
+            if isinstance(bc, dict) and "t" in bc:
+                brake_t = float(bc["t"])
     if brake_t is not None:
         k0 = int(np.searchsorted(t, brake_t))
         start = track[k0, 1:3]

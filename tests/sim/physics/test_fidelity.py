@@ -17,11 +17,13 @@ import pytest
 from sim.physics.trace_replay import errors, figures, load_trace, replay
 
 TRACES = Path(__file__).resolve().parents[2] / "data" / "traces"
-REPLAYED = ("step", "carrot", "posvel", "ff", "geofence_ff", "brake_target", "brake_5", "brake_10", "wind8")
+REPLAYED = ("step", "carrot", "posvel", "ff", "geofence_ff", "brake", "wind8", "loiter", "land")
 
 # (RMS, max) position error in metres, per dialect; the wind trace has its own (below).
-POSITION_TOL_M = {"ardupilot": (0.25, 0.5), "px4": (0.8, 2.5)}
+POSITION_TOL_M = {"ardupilot": (0.25, 0.5), "px4": (0.75, 2.0)}
 WIND_POSITION_TOL_M = (2.5, 6.5)   # the turn into an 8 m/s wind at the tilt limit: see docs/sim.md
+# a switch to the autopilot's own stop (ArduCopter BRAKE, PX4 AUTO.LOITER / AUTO.LAND)
+MODE_POSITION_TOL_M = {"ardupilot": (0.5, 1.0), "px4": (1.0, 2.0)}
 PEAK_SPEED_REL = 0.10              # peak speed within 10 %
 T90_TOL_S = {"ardupilot": 0.25, "px4": 0.45}   # time to 90 % of a step
 OVERSHOOT_TOL_M = {"ardupilot": 0.1, "px4": 0.35}
@@ -35,7 +37,7 @@ def _traces() -> list[Path]:
 
 def test_every_recorded_manoeuvre_is_replayed() -> None:
     names = {p.stem for p in _traces()}
-    assert len(names) == 32, sorted(names)  # 17 ArduCopter + 15 PX4 (the mode traces: docs/sim.md)
+    assert len(names) == 35, sorted(names)  # 18 ArduCopter + 17 PX4 (not PX4's takeoff / offboard-loss)
 
 
 @pytest.mark.parametrize("path", _traces(), ids=lambda p: f"{p.parent.name}/{p.stem}")
@@ -44,7 +46,8 @@ def test_replay_matches_the_recording(path: Path) -> None:
     track = replay(trace)
     rms, worst = errors(trace.positions, track)
     wind = trace.wind is not None
-    rms_tol, max_tol = WIND_POSITION_TOL_M if wind else POSITION_TOL_M[trace.dialect]
+    rms_tol, max_tol = (WIND_POSITION_TOL_M if wind else MODE_POSITION_TOL_M[trace.dialect]
+                        if trace.mode_change is not None else POSITION_TOL_M[trace.dialect])
     assert rms <= rms_tol and worst <= max_tol, f"position error rms {rms:.2f} m, max {worst:.2f} m"
     real, mock = figures(trace, trace.positions), figures(trace, track)
     assert abs(mock.peak_speed_mps - real.peak_speed_mps) <= PEAK_SPEED_REL * real.peak_speed_mps, \
