@@ -1,0 +1,69 @@
+"""The wind watch against the mock's fitted ArduCopter motion: 12 m/s from the east overpowers a
+copter at its 30° limit (as on SITL) and is told within seconds; 8 m/s is strong but held."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from companion.flight.wind_watch import WindWatch, WindWatchConfig, tilt_of
+from sim.physics.horizontal import motion_for
+from sim.physics.position_control import HorizontalTarget
+from sim.physics.wind import Wind, WindConfig
+
+DT = 0.02
+
+
+def _hold(wind_mps: float, seconds: float = 30.0, target=(0.0, 0.0)):
+    wind = Wind(WindConfig(wind_mps, 90.0), np.random.default_rng(0), DT)
+    motion = motion_for("ardupilot", {"WPNAV_SPEED": 500.0}, wind, DT)
+    watch = WindWatch(WindWatchConfig(tilt_limit_rad=math.radians(30.0)))
+    n = e = vn = ve = 0.0
+    tgt = HorizontalTarget(*target)
+    verdicts = []
+    worst = 0.0
+    for k in range(int(seconds / DT)):
+        n, e, vn, ve = motion.step(tgt, n, e, vn, ve)
+        worst = max(worst, math.hypot(n - target[0], e - target[1]))
+        v = watch.update(k * DT, motion.tilt_rad, np.array([vn, ve]), np.array([n, e]), np.array(target))
+        if v is not None:
+            verdicts.append((v, math.hypot(n - target[0], e - target[1])))
+            if v.kind == "overpowered":
+                break
+    return verdicts, worst
+
+
+def test_a_wind_beyond_the_tilt_limit_is_told_before_the_vehicle_is_blown_far():
+    verdicts, _ = _hold(12.0)
+    kinds = [v.kind for v, _ in verdicts]
+    assert kinds[-1] == "overpowered"
+    v, drift_m = verdicts[-1]
+    assert drift_m < 15.0  # SITL was blown 41-95 m before anyone said a word
+    assert v.limit_deg == pytest.approx(30.0) and v.tilt_deg >= 27.0
+    assert 225.0 < v.drift_towards_deg < 315.0  # from the east: pushed west
+    assert "wind beyond the vehicle's limit" in v.describe()
+
+
+def test_eight_metres_per_second_is_strong_but_held():
+    verdicts, worst = _hold(8.0)
+    assert [v.kind for v, _ in verdicts] == ["strong"]
+    assert worst < 1.5
+
+
+def test_calm_says_nothing():
+    verdicts, worst = _hold(0.0, 10.0)
+    assert verdicts == [] and worst < 0.05
+
+
+def test_tilt_of_roll_and_pitch():
+    assert tilt_of(0.0, 0.0) == 0.0
+    assert tilt_of(math.radians(30), 0.0) == pytest.approx(math.radians(30))
+    assert tilt_of(0.3, 0.4) > 0.4
+
+
+def test_nothing_is_judged_without_a_target():
+    watch = WindWatch()
+    for k in range(500):
+        assert watch.update(k * 0.1, math.radians(30), np.array([-3.0, 0.0]), np.array([0.0, 0.0]), None) is None
