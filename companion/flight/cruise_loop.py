@@ -46,8 +46,9 @@ HEADROOM = 0.85
 #: Where on the trajectory a position + velocity target is tried, as fractions of the way from the
 #: vehicle's projection to the look-ahead point (farthest first).
 TARGET_FRACTIONS = (1.0, 0.8, 0.6, 0.4, 0.2, 0.0)
-#: The least room (m) the commanded point has ahead of the vehicle's projection.
-MIN_LEAD_ROOM_M = 2.0
+#: The room the commanded point has ahead of the vehicle's projection: metres, plus seconds of speed.
+MIN_LEAD_ROOM_M = 0.5
+LEAD_ROOM_S = 0.3
 
 
 class Cruising:
@@ -189,9 +190,9 @@ def trajectory_limits(pace: Pace, feed_forward: bool) -> Limits:
 
 class _Course:
     """The trajectory over the route ahead and the commanded point on it (``s_cmd``, m of route):
-    the point advances along the trajectory on the vehicle's clock, never behind the vehicle's
-    projection and never more than :func:`_lead_room` ahead of it, so a lagging vehicle (wind, a
-    slow autopilot) is waited for, not left behind by a target running away. Rebuilt from the
+    the point advances along the trajectory on the vehicle's clock, never more than the vehicle's
+    projection's :func:`_lead_room` ahead of it, so a lagging vehicle (wind, a slow autopilot) is
+    waited for, not left behind by a target running away. Rebuilt from the
     commanded point, at its planned speed (the velocity streamed stays continuous), whenever the
     route grows."""
 
@@ -218,14 +219,18 @@ class _Course:
         dt = max(now_s - self.t_s, 0.0)
         self.t_s = now_s
         s = self.traj.advance(self.s_cmd, dt)
-        self.s_cmd = min(max(s, r.s), r.s + _lead_room(self.traj.speed_at(r.s)), self.traj.end_s)
+        # never pushed up to the vehicle: a target streamed just ahead of a vehicle that had caught
+        # up would add the position loop's P·error to the velocity fed forward, and it would run
+        self.s_cmd = min(s, r.s + _lead_room(self.traj.speed_at(r.s)), self.traj.end_s)
         self.s_cmd = max(self.s_cmd, self.traj.s_m[0])
 
 
 def _lead_room(v_mps: float) -> float:
-    """How far (m) the commanded point may run ahead of the vehicle's projection on the route: a
-    second of the planned speed, at least :data:`MIN_LEAD_ROOM_M`."""
-    return max(MIN_LEAD_ROOM_M, v_mps * 1.0)
+    """How far (m) the commanded point may run ahead of the vehicle's projection on the route:
+    :data:`LEAD_ROOM_S` of the planned speed plus :data:`MIN_LEAD_ROOM_M`. Any more and the
+    position loop's P·error adds to the velocity fed forward: the vehicle would fly faster than
+    planned to catch up."""
+    return MIN_LEAD_ROOM_M + v_mps * LEAD_ROOM_S
 
 
 def _pos_vel_target(pl: Cruising, course: _Course, p: np.ndarray, obstacles: ObstacleSet, budget_m: float,
@@ -235,8 +240,8 @@ def _pos_vel_target(pl: Cruising, course: _Course, p: np.ndarray, obstacles: Obs
     its velocity cut where its commitment would not keep ``margin − budget_m``; None when none does."""
     traj = course.traj
     assert traj is not None
-    s_veh = max(course.route.s, float(traj.s_m[0]))
     s_far = traj.advance(course.s_cmd, lookahead_s)
+    s_veh = min(max(course.route.s, float(traj.s_m[0])), s_far)
     for f in TARGET_FRACTIONS:
         s = s_veh + f * (s_far - s_veh)
         target, tvel = traj.state_at(s)

@@ -78,3 +78,14 @@ async def test_px4_offboard_ignores_do_change_speed_and_the_pace_still_holds(tmp
     assert res.flight.exit_code == 0 and res.breaches == 0
     assert sm["cruise_speed_mps"] == 2.5
     assert 0 < sm["mean_speed_mps"] <= 2.5 * 1.02
+
+
+@pytest.mark.parametrize("dialect,params,commit_s", [
+    ("ardupilot", {"GUID_TIMEOUT": 2.0}, 2.0),     # how long ArduCopter moves a pos+vel target on
+    ("px4", {"MPC_XY_P": 0.5}, 2.0),               # PX4 settles v / MPC_XY_P past its last target
+])
+async def test_the_pace_reads_what_a_velocity_target_commits_the_vehicle_to(dialect, params, commit_s):
+    pace, _ = await _pace(dialect, CruiseConfig(), params)
+    assert pace.commit_s == pytest.approx(commit_s)
+    # a turn asks no more than the acceleration the position controller shapes with
+    assert pace.lat_accel_mps2 is not None and 0 < pace.lat_accel_mps2 <= pace.accel_mps2
