@@ -184,7 +184,10 @@ class PlanLoop(Cruising):
     def _stream(self, current: np.ndarray, target: np.ndarray, alt_m: float, vel_ne: np.ndarray | None = None) -> None:
         """Stream ``target`` (with its velocity ``vel_ne``, continuous flight) and publish it to the
         feed at once (no ``await`` since the re-check)."""
-        self.vehicle.set_setpoint(target, alt_m, vel_ne)
+        if vel_ne is None:
+            self.vehicle.set_setpoint(target, alt_m)
+        else:
+            self.vehicle.set_setpoint(target, alt_m, vel_ne)
         if self.feed is not None:
             self.feed.commit(current, target)
 
