@@ -20,7 +20,8 @@ EXIT_BREACH: Final = 8          # a zone was breached (vehicle FENCE_STATUS / ST
 EXIT_POSITION: Final = 9        # the position estimate could not be trusted (GPS/EKF health, a jump) and did not recover
 EXIT_FENCES: Final = 10         # the vehicle refused the fence upload, or holds no zones and --allow-no-fences was not given
 EXIT_SENSORS: Final = 11        # the proximity sensor stream stopped and did not come back
+EXIT_WIND: Final = 12           # a wind beyond the vehicle's limit: it was landed where it was
 EXIT_INTERRUPTED: Final = 130   # Ctrl-C: the vehicle was told to hold
 
 __all__ = ["EXIT_OK", "EXIT_FAILED", "EXIT_BAD_INPUT", "EXIT_LINK", "EXIT_REJECTED", "EXIT_PILOT", "EXIT_STUCK",
-           "EXIT_SIGNING", "EXIT_BREACH", "EXIT_POSITION", "EXIT_FENCES", "EXIT_SENSORS", "EXIT_INTERRUPTED"]
+           "EXIT_SIGNING", "EXIT_BREACH", "EXIT_POSITION", "EXIT_FENCES", "EXIT_SENSORS", "EXIT_WIND", "EXIT_INTERRUPTED"]

@@ -190,6 +190,8 @@ def step(s: PointMass, cmd: Command, limits: Limits, dt_s: float,
         else:  # Land: hold the point while descending
             target = HorizontalTarget(cmd.north_m, cmd.east_m, speed_mps=None if cmd.smooth else vmax_h,
                                       smooth=cmd.smooth)
+        if motion.wind is not None:
+            motion.wind.at_altitude(-s.down_m)
         n, e, vn, ve = motion.step(target, s.north_m, s.east_m, s.vn_mps, s.ve_mps)
         d = s.down_m + vd * dt_s
         if d >= 0.0:

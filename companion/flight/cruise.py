@@ -101,6 +101,7 @@ class Pace:
     source: str
     lat_accel_mps2: float | None = None
     commit_s: float = 3.0
+    tilt_limit_rad: float | None = None   # ANGLE_MAX / MPC_TILTMAX_AIR (None: not read)
 
 
 def lead_for(speed_mps: float, accel_mps2: float, gain: float) -> float:

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import asyncio
 import math
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -32,7 +33,7 @@ from companion.flight.flightlog import FlightLog
 from companion.flight.mission_config import MissionConfig
 from companion.flight.mission_result import MissionResult
 from companion.flight.route_ahead import RouteAhead
-from companion.flight.trajectory import Limits, Trajectory, plan
+from companion.flight.trajectory import GRAVITY_MPS2, Limits, Trajectory, plan
 from companion.geo.obstacles import ObstacleSet
 from companion.planning.planner import Step
 
@@ -63,6 +64,9 @@ class Cruising:
     planner: Any
     _leg: int
     _last_plan_s: float
+    #: The wind's share of the lean at the last hover (m/s², companion/flight/cruise_loop.py
+    #: wind_load_mps2): the trajectory plans within what the tilt limit leaves.
+    wind_accel_mps2: float = 0.0
 
     @property
     def obstacles(self) -> ObstacleSet:
@@ -118,13 +122,16 @@ async def cruise(pl: Cruising, goal: np.ndarray, alt_m: float, pace: Pace) -> st
     # it the lead itself is the pace (PX4 OFFBOARD does not take DO_CHANGE_SPEED)
     extra = 1.0 if pace.speed_mps >= pace.limit_mps else 0.0
     full = lead_for(pace.speed_mps, pace.accel_mps2, cc.position_gain) + extra
-    limits = trajectory_limits(pace, cc.feed_forward)
+    wind = wind_load_mps2(v)
+    pl.wind_accel_mps2 = wind if wind > 0.0 else pl.wind_accel_mps2  # the last hover's, when moving now
+    limits = trajectory_limits(pace, cc.feed_forward, pl.wind_accel_mps2)
     stop_m = pace.speed_mps ** 2 / (2.0 * limits.accel_mps2)
     plan_ahead_m = max(full, stop_m) + pace.speed_mps * 1.0 + pl.cfg.planner.region_m
     budget = cfg.planner.tracking_budget_m
     lag = cc.tracking_lag_s if cc.tracking_lag_s is not None else TRACKING_LAG_S["px4" if v.dialect.is_px4 else "ardupilot"]
     route = RouteAhead(v.position_ne())
     course = _Course(route, limits, v.vehicle_time_s())
+    governor = LeanGovernor(pace.tilt_limit_rad, math.atan(pl.wind_accel_mps2 / GRAVITY_MPS2))
     rerouted_s = -math.inf
     near = _Near(max(full, float(limits.commit_m(pace.speed_mps))) + cfg.margin_m + budget + 3.0)
     while True:
@@ -143,6 +150,7 @@ async def cruise(pl: Cruising, goal: np.ndarray, alt_m: float, pace: Pace) -> st
             course.stale = True
         route.project(p)
         vel = np.asarray(v.state.velocity_ned[:2], dtype=float)
+        governor.observe(pl, course, limits, v.state.tilt_rad, float(np.hypot(*vel)), v.vehicle_time_s())
         local = near.of(pl.obstacles, p)
         course.update(pl, local, budget, v.vehicle_time_s(), vel)
         pick: tuple[np.ndarray, np.ndarray | None, dict] | None
@@ -159,7 +167,7 @@ async def cruise(pl: Cruising, goal: np.ndarray, alt_m: float, pace: Pace) -> st
             # the vehicle went wide of the route (a lag, a gust): plan afresh from where it is,
             # still flying towards the target streamed last (checked when it was streamed)
             route, rerouted_s = RouteAhead(p), now
-            course = _Course(route, limits, now, v_start_mps=float(np.hypot(*vel)))
+            course = _Course(route, governor.limits(limits), now, v_start_mps=float(np.hypot(*vel)))
             await asyncio.sleep(period)
             continue
         target, tvel, log = pick
@@ -173,19 +181,79 @@ async def cruise(pl: Cruising, goal: np.ndarray, alt_m: float, pace: Pace) -> st
             # the planner found no step from the route's end: at rest there, plan from here
             if float(np.hypot(*vel)) < 0.5:
                 route = RouteAhead(p)
-                course = _Course(route, limits, v.vehicle_time_s())
+                course = _Course(route, governor.limits(limits), v.vehicle_time_s())
         reason = pl.stuck.stuck_reason()
         if reason is not None:
             return f"stuck: {reason}"
         await asyncio.sleep(period)
 
 
-def trajectory_limits(pace: Pace, feed_forward: bool) -> Limits:
+def trajectory_limits(pace: Pace, feed_forward: bool, wind_accel_mps2: float = 0.0) -> Limits:
     """What the trajectory asks of the vehicle: the cruise speed, :data:`HEADROOM` of its
     acceleration and lateral acceleration (the rest is the position loop's to correct with), and
-    the commitment of a velocity target (none for position-only carrots)."""
+    the commitment of a velocity target (none for position-only carrots).
+
+    In wind the vehicle spends part of its lean holding against the air: ``wind_accel_mps2``
+    (g·tan of the lean it hovers at) comes off what its tilt limit allows, so the trajectory
+    brakes and turns within what is left (8 m/s took 22° of ArduCopter's 30°: 1.7 of 5.7 m/s²
+    remained)."""
     lat = pace.lat_accel_mps2 if pace.lat_accel_mps2 is not None else pace.accel_mps2
-    return Limits(pace.speed_mps, pace.accel_mps2 * HEADROOM, lat * HEADROOM, pace.commit_s if feed_forward else 0.0)
+    accel = pace.accel_mps2
+    if wind_accel_mps2 > 0.0 and pace.tilt_limit_rad is not None:
+        left = GRAVITY_MPS2 * math.tan(pace.tilt_limit_rad) - wind_accel_mps2
+        floor = 0.2 * accel  # never planned as if it could not move: the wind guard decides that
+        accel, lat = max(floor, min(accel, left)), max(0.2 * lat, min(lat, left))
+    return Limits(pace.speed_mps, accel * HEADROOM, lat * HEADROOM, pace.commit_s if feed_forward else 0.0)
+
+
+def wind_load_mps2(vehicle) -> float:
+    """g·tan(lean) while the vehicle hovers (below 0.5 m/s): the acceleration its wind takes; 0 when
+    it is moving or its lean is not known (the lean then includes its own acceleration)."""
+    tilt = vehicle.state.tilt_rad
+    vn, ve, _ = vehicle.state.velocity_ned
+    if tilt is None or math.hypot(vn, ve) > 0.5:
+        return 0.0
+    return GRAVITY_MPS2 * math.tan(min(tilt, 1.4))
+
+
+class LeanGovernor:
+    """The speed the trajectory may ask while the wind takes the vehicle's lean: at 85 % of its tilt
+    limit and slower than asked, the trajectory's speed comes down to the vehicle's ground speed
+    (+0.5 m/s): a saturated position loop has nothing left to hold the route with (8 m/s from the
+    east saturated ArduCopter's 30° at 3 m/s into it, and it went on straight into a zone). Once
+    the lean is back below half-way between the hover's (the wind alone) and the limit, the speed
+    comes back 0.5 m/s per second. Owns its state."""
+
+    DOWN = 0.85
+
+    def __init__(self, tilt_limit_rad: float | None, hover_tilt_rad: float = 0.0) -> None:
+        self.tilt_limit_rad = tilt_limit_rad
+        self.up_rad = None if tilt_limit_rad is None else max(0.7 * tilt_limit_rad,
+                                                              0.5 * (hover_tilt_rad + tilt_limit_rad))
+        self.speed_mps: float | None = None   # the governed speed (None: the cruise speed)
+        self._changed_s = -math.inf
+
+    def limits(self, limits: Limits) -> Limits:
+        if self.speed_mps is None or self.speed_mps >= limits.speed_mps:
+            return limits
+        return replace(limits, speed_mps=self.speed_mps)
+
+    def observe(self, pl: Cruising, course: _Course, limits: Limits, tilt_rad: float | None, ground_mps: float,
+                now_s: float) -> None:
+        lim = self.tilt_limit_rad
+        if lim is None or tilt_rad is None or now_s - self._changed_s < 1.0:
+            return
+        current = self.speed_mps if self.speed_mps is not None else limits.speed_mps
+        if tilt_rad >= self.DOWN * lim and current > ground_mps + 0.5:
+            self.speed_mps = max(1.0, ground_mps + 0.5)
+        elif self.up_rad is not None and tilt_rad < self.up_rad and self.speed_mps is not None:
+            self.speed_mps = None if current + 0.5 >= limits.speed_mps else current + 0.5
+        else:
+            return
+        self._changed_s = now_s
+        course.retune(self.limits(limits))
+        pl.flog.write("event", event="wind_pace", speed_mps=round(self.speed_mps or limits.speed_mps, 2),
+                      tilt_deg=round(math.degrees(tilt_rad), 1))
 
 
 class _Course:
@@ -204,13 +272,18 @@ class _Course:
         self.traj: Trajectory | None = None
         self.stale = True
 
+    def retune(self, limits: Limits) -> None:
+        """Fly the rest under ``limits`` (rebuilt at the next update, from the speed flown now)."""
+        self.limits = limits
+        self.stale = True
+
     def update(self, pl: Cruising, obstacles: ObstacleSet, budget_m: float, now_s: float, vel_ne: np.ndarray) -> None:
         r = self.route
         if self.stale or self.traj is None:
             # from the vehicle's projection (targets may be needed between it and the commanded
             # point), at the old profile's speed there: the same profile but for what was added
             s0 = min(r.s, self.s_cmd)
-            v0 = self.traj.speed_at(s0) if self.traj is not None else self.v_start
+            v0 = min(self.traj.speed_at(s0) if self.traj is not None else self.v_start, self.limits.speed_mps)
             self.traj = plan(r.points, self.limits, s0, v0, obstacles, budget_m)
             self.stale = False
             pl.flog.write("trajectory", s_m=round(s0, 3), v_start_mps=round(v0, 3),

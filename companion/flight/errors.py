@@ -6,7 +6,7 @@ from companion.errors import BeelineError
 # The exit codes are declared in companion/exits.py; re-exported here for the flight's importers.
 from companion.exits import (EXIT_BAD_INPUT, EXIT_BREACH, EXIT_FAILED, EXIT_FENCES, EXIT_INTERRUPTED,  # noqa: F401
                              EXIT_LINK, EXIT_OK, EXIT_PILOT, EXIT_POSITION, EXIT_REJECTED, EXIT_SENSORS, EXIT_SIGNING,
-                             EXIT_STUCK)
+                             EXIT_STUCK, EXIT_WIND)
 from companion.mavlink.errors import LinkTimeout
 
 
@@ -124,6 +124,13 @@ class SensorsLost(FlightError):
     back while the companion held (``SensorConfig.give_up_s``); the vehicle was told to hold."""
 
     exit_code = EXIT_SENSORS
+
+
+class WindBeyondLimit(FlightError):
+    """The vehicle leaned at its tilt limit and still lost ground to the wind: it was landed where
+    it was (companion/flight/wind_guard.py)."""
+
+    exit_code = EXIT_WIND
 
 
 class Interrupted(FlightError):

@@ -87,6 +87,10 @@ def describe(name: str, f: dict, legs: int) -> tuple[int, str] | None:
         return CRITICAL, f"ZONE BREACH at {_ne(f.get('pos_ne'))}"
     if name == "error":
         return WARNING, f"stop: {_why(f.get('message', f.get('type', '')), 34)}"
+    if name == "wind_strong":
+        return WARNING, f"strong wind: lean {float(f.get('tilt_deg', 0)):.0f} of {float(f.get('limit_deg', 0)):.0f} deg"
+    if name == "wind_beyond_limit":
+        return CRITICAL, f"WIND beyond limit, drift {float(f.get('drift_mps', 0)):.1f} m/s: landing"
     if name == "autopilot_rtl_unsafe":
         return WARNING, "autopilot RTL would cross a zone"
     return None

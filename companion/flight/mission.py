@@ -39,7 +39,7 @@ import numpy as np
 
 from companion.errors import ScenarioError
 from companion.flight.errors import (EXIT_BAD_INPUT, EXIT_BREACH, EXIT_INTERRUPTED, EXIT_OK, FlightError, LinkLost,
-                                     ModeChangedByPilot, PositionUntrusted)
+                                     ModeChangedByPilot, PositionUntrusted, WindBeyondLimit)
 from companion.flight.failsafes import guard
 from companion.flight.flightlog import zones_json
 from companion.flight.mission_config import FLIGHT_TRACKING_BUDGET_M, MissionConfig, Then, leg_altitudes
@@ -47,6 +47,7 @@ from companion.flight.mission_result import LEFT_GROUND_M, MissionResult
 from companion.flight.plan_loop import PlanLoop
 from companion.flight.speed_setting import set_pace
 from companion.flight.vehicle import SettleRule
+from companion.flight.wind_guard import wind_guard
 from companion.geo.frames import LocalFrame
 from companion.planning.planner import check_scenario, path_length
 
@@ -113,6 +114,8 @@ class MissionRunner(PlanLoop):
                     tg.create_task(guard(v, self.watch, self.cfg.failsafe, on_event=self._event, time_scale=self.cfg.time_scale),
                                    name="failsafe-guard"),
                     tg.create_task(self._record(), name="track-recorder"),
+                    tg.create_task(wind_guard(v, self._event, self.watch.own_mode_change, self.cfg.time_scale),
+                                   name="wind-guard"),
                 ]
                 if self.cfg.status:
                     tasks.append(tg.create_task(self._status(), name="status-line"))
@@ -167,6 +170,9 @@ class MissionRunner(PlanLoop):
         the zones. Hold (AUTO.LOITER) first. (ArduPilot holds its last position target in GUIDED; a
         takeover or a lost link leaves nothing to command.)"""
         v = self.vehicle
+        if isinstance(err, WindBeyondLimit):
+            await self._land_in_wind()
+            return
         if isinstance(err, (ModeChangedByPilot, LinkLost)) or not v.dialect.is_px4:
             return
         if not (v.commanding and v.state.armed and v.state.mode == v.dialect.guided_mode and not v.is_landed()):
@@ -177,6 +183,19 @@ class MissionRunner(PlanLoop):
                 await v.hold()
         except Exception as exc:  # the flight's error is reported, not the failed hold
             log.warning("hold after %s failed: %s", type(err).__name__, exc)
+
+    async def _land_in_wind(self) -> None:
+        """A wind beyond the vehicle's limit: the wind guard switched to LAND; wait for the
+        touchdown (LAND again if the switch did not take)."""
+        v = self.vehicle
+        if not (v.state.armed and not v.is_landed()):
+            return
+        self.watch.own_mode_change()
+        try:
+            async with asyncio.timeout(max(120.0 / self.cfg.time_scale, 10.0)):
+                await v.land()
+        except Exception as exc:  # the flight's error is reported, not the failed landing
+            log.warning("landing in wind failed: %s", exc)
 
     def _fail(self, err: FlightError) -> None:
         v = self.vehicle

@@ -114,8 +114,9 @@ async def set_pace(vehicle, cfg: CruiseConfig, time_scale: float = 1.0) -> Pace:
     lat = min(accel, GRAVITY_MPS2 * math.tan(math.radians(min(tilt_deg, 80.0))))
     commit = commit_read if commit_read is not None else p.commit_default
     commit_s = 1.0 / commit if dialect == "px4" else commit
+    tilt_rad = math.radians(min(tilt_deg, 80.0))
     if cfg.speed_mps is None:
-        return Pace(cruise, limit, accel, source, lat, commit_s)
+        return Pace(cruise, limit, accel, source, lat, commit_s, tilt_rad)
     speed = cfg.speed_mps
     try:
         await vehicle.command(mav2.MAV_CMD_DO_CHANGE_SPEED, 1.0, speed, -1.0, 0.0)
@@ -126,8 +127,8 @@ async def set_pace(vehicle, cfg: CruiseConfig, time_scale: float = 1.0) -> Pace:
     if speed > limit and not (accepted and dialect == "ardupilot"):
         log.warning("--speed %.1f m/s is above the vehicle's %s: flying at %.1f m/s", speed, source, limit)
         return Pace(limit, limit, accel, f"--speed {speed:g} m/s capped by {limit_name} {limit:g} m/s ({source})", lat,
-                    commit_s)
+                    commit_s, tilt_rad)
     if speed > limit:
         limit = speed  # ArduPilot's guided speed was raised by the command
     return Pace(speed, limit, accel, f"--speed {speed:g} m/s (DO_CHANGE_SPEED {'accepted' if accepted else 'refused'}; {source})",
-                lat, commit_s)
+                lat, commit_s, tilt_rad)

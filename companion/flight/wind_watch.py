@@ -8,8 +8,8 @@ signs the vehicle cannot hide, each sustained for ``sustain_s``:
   no more to give;
 - the ground speed towards where the vehicle is sent is short of what was asked (below
   ``min_progress_mps``);
-- the vehicle drifts: its speed over the ground *away* from its target exceeds ``drift_mps``, or
-  it is ``drift_m`` from the point it was asked to hold and the distance grows.
+- the vehicle drifts: its speed over the ground *away* from its target exceeds ``drift_mps``
+  (a target that runs ahead of a slow vehicle is not a drift: the vehicle must lose ground).
 
 On ArduCopter SITL at 12 m/s from the east the copter sat at its 30° limit and was blown west at
 2–4 m/s, 41–95 m, out of the operating area; at 8 m/s it held (22°). The watch says so early: a
@@ -32,10 +32,9 @@ class WindWatchConfig:
     tilt_limit_rad: float = math.radians(30.0)
     at_limit_fraction: float = 0.9      # "at its limit": lean ≥ this fraction of the limit
     strong_fraction: float = 0.7        # "strong wind": sustained lean ≥ this fraction (told once)
-    sustain_s: float = 3.0
+    sustain_s: float = 1.5
     min_progress_mps: float = 0.5
     drift_mps: float = 0.7
-    drift_m: float = 3.0
 
     def __post_init__(self) -> None:
         if not (0.05 < self.tilt_limit_rad < 1.5):
@@ -75,7 +74,6 @@ class WindWatch:
         self._at_limit_since: float | None = None
         self._strong_since: float | None = None
         self._told_strong = False
-        self._hold_dist_prev: float | None = None
         self.max_tilt_rad = 0.0
 
     def update(self, t_s: float, tilt_rad: float, v_ne: np.ndarray, p_ne: np.ndarray,
@@ -85,17 +83,14 @@ class WindWatch:
         self.max_tilt_rad = max(self.max_tilt_rad, tilt_rad)
         if target_ne is None:
             self._at_limit_since = self._strong_since = None
-            self._hold_dist_prev = None
             return None
         to_target = np.asarray(target_ne, dtype=float) - np.asarray(p_ne, dtype=float)
         dist = float(np.hypot(*to_target))
         v = np.asarray(v_ne, dtype=float)
         speed = float(np.hypot(*v))
         toward = float(v @ to_target / dist) if dist > 1e-6 else 0.0
-        growing = self._hold_dist_prev is not None and dist > self._hold_dist_prev + 1e-3
-        self._hold_dist_prev = dist
         short = toward < cfg.min_progress_mps and (dist > 1.0)
-        drifting = -toward > cfg.drift_mps or (dist > cfg.drift_m and growing)
+        drifting = -toward > cfg.drift_mps
         at_limit = tilt_rad >= cfg.at_limit_fraction * cfg.tilt_limit_rad
         if at_limit and short and drifting:
             if self._at_limit_since is None:

@@ -59,10 +59,10 @@ class Trace:
     def wind(self) -> WindConfig | None:
         w = self.header.get("wind")
         if self.dialect == "ardupilot" and isinstance(w, dict) and w.get("SIM_WIND_SPD"):
-            return WindConfig(float(w["SIM_WIND_SPD"]), float(w.get("SIM_WIND_DIR", 0.0)), 0.0)
+            return WindConfig(float(w["SIM_WIND_SPD"]), float(w.get("SIM_WIND_DIR", 0.0)), 0.0, ref_alt_m=0.0)
         p = self.params
         if self.dialect == "ardupilot" and self.name.startswith("wind") and p.get("SIM_WIND_SPD"):
-            return WindConfig(p["SIM_WIND_SPD"], p.get("SIM_WIND_DIR", 0.0), 0.0)
+            return WindConfig(p["SIM_WIND_SPD"], p.get("SIM_WIND_DIR", 0.0), 0.0, ref_alt_m=0.0)
         return None
 
 

@@ -1,5 +1,9 @@
 """Wind: a mean that blows *from* a direction (degrees true), plus seeded gusts.
 
+The speed is the wind at and above ``ref_alt_m`` (10 m, the height weather reports give it
+for); below, it weakens as √(alt / ref_alt_m), the profile ArduPilot SITL applies below
+SIM_WIND_T_ALT (SIM_WIND_T 0), so a vehicle that descends finds less of it.
+
 Gusts are an Ornstein-Uhlenbeck process per horizontal axis (standard deviation ``gust_mps``,
 correlation time ``gust_tau_s``), advanced once per physics step from pre-drawn normals of a
 seeded ``numpy.random.Generator``, so a flight in wind is reproducible. ``--wind
@@ -25,6 +29,7 @@ class WindConfig:
     from_deg: float = 0.0
     gust_mps: float = 0.0
     gust_tau_s: float = 2.0
+    ref_alt_m: float = 10.0   # full speed at and above this height; √(alt / ref) below (0: everywhere)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.speed_mps) and 0.0 <= self.speed_mps <= 40.0):
@@ -35,6 +40,14 @@ class WindConfig:
             raise ValueError(f"gust must be 0..20 m/s, got {self.gust_mps!r}")
         if not (math.isfinite(self.gust_tau_s) and self.gust_tau_s > 0.0):
             raise ValueError(f"gust correlation time must be > 0 s, got {self.gust_tau_s!r}")
+        if not (math.isfinite(self.ref_alt_m) and self.ref_alt_m >= 0.0):
+            raise ValueError(f"wind reference height must be >= 0 m, got {self.ref_alt_m!r}")
+
+    def scale_at(self, alt_m: float) -> float:
+        """The fraction of the wind at ``alt_m`` above the ground."""
+        if self.ref_alt_m <= 0.0 or alt_m >= self.ref_alt_m:
+            return 1.0
+        return math.sqrt(max(0.0, alt_m) / self.ref_alt_m)
 
     @property
     def calm(self) -> bool:
@@ -73,6 +86,7 @@ class Wind:
         self._a = math.exp(-dt_s / config.gust_tau_s)
         self._b = config.gust_mps * math.sqrt(max(0.0, 1.0 - self._a * self._a))
         self._gn = self._ge = 0.0
+        self._scale = 1.0
         self._rng = rng
         self._block = np.empty(0)
         self._i = 0
@@ -88,6 +102,11 @@ class Wind:
         self._ge = self._a * self._ge + self._b * float(self._block[self._i + 1])
         self._i += 2
 
+    def at_altitude(self, alt_m: float) -> None:
+        """The vehicle's height above the ground now (the profile's scale)."""
+        self._scale = self.config.scale_at(alt_m)
+
     @property
     def ne_mps(self) -> tuple[float, float]:
-        return self._mean[0] + self._gn, self._mean[1] + self._ge
+        k = self._scale
+        return k * (self._mean[0] + self._gn), k * (self._mean[1] + self._ge)

@@ -34,7 +34,7 @@ class _Vehicle:
         self.commanding = True
         self.dialect = SimpleNamespace(is_px4=False)
         self.trust = SimpleNamespace(reason=lambda now: None)
-        self.state = SimpleNamespace(velocity_ned=(0.0, 0.0, 0.0), mode="GUIDED")
+        self.state = SimpleNamespace(velocity_ned=(0.0, 0.0, 0.0), mode="GUIDED", tilt_rad=None)
         self.teleport: tuple[float, np.ndarray] | None = None
 
     def position_age_s(self) -> float:
@@ -171,3 +171,26 @@ async def test_position_only_carrots_are_still_there(monkeypatch):
     assert await _fly(loop, monkeypatch) == ARRIVED
     assert all(v is None for v in loop.velocities)
     assert all(_clear_of_margin(p, t) for p, t in loop.streamed)
+
+
+def test_the_lean_governor_slows_a_saturated_vehicle_and_gives_the_speed_back():
+    import math
+
+    from companion.flight.cruise_loop import LeanGovernor
+    from companion.flight.trajectory import Limits
+
+    tuned = []
+    course = SimpleNamespace(retune=tuned.append)
+    pl = SimpleNamespace(flog=SimpleNamespace(write=lambda *a, **k: None))
+    lim = Limits(5.0, 2.0, 2.0, 3.0)
+    g = LeanGovernor(math.radians(30.0), hover_tilt_rad=math.radians(22.0))
+    g.observe(pl, course, lim, math.radians(20.0), 4.8, 0.0)
+    assert tuned == []  # well inside the limit: nothing to do
+    g.observe(pl, course, lim, math.radians(29.0), 2.0, 1.0)
+    assert tuned[-1].speed_mps == 2.5  # saturated at 2 m/s over the ground: ask 0.5 m/s more
+    g.observe(pl, course, lim, math.radians(20.0), 2.4, 1.5)
+    assert len(tuned) == 1  # at most one change a second
+    for k, want in enumerate((3.0, 3.5, 4.0, 4.5, 5.0)):
+        g.observe(pl, course, lim, math.radians(24.0), 3.0, 2.0 + k)  # below half-way from 22° to 30°
+        assert tuned[-1].speed_mps == want
+    assert g.speed_mps is None and LeanGovernor(None).limits(lim) is lim

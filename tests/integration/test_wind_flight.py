@@ -1,0 +1,39 @@
+"""Flights in wind against the mock over UDP (issue 24): 8 m/s from the east is flown on both
+dialects without a fallback or a breach, the strong wind told; 12 m/s overpowers ArduCopter at
+its 30° limit and the flight lands at once (exit 12), keeping every zone and the area."""
+
+from __future__ import annotations
+
+import pytest
+
+from companion.app.demo import run_demo
+from companion.exits import EXIT_OK, EXIT_WIND
+from sim.physics.wind import WindConfig
+from tests.integration.test_flights import mission_cfg, speedup
+
+pytestmark = [pytest.mark.timeout(180), pytest.mark.slow]
+
+
+def _events(res, name: str) -> list[dict]:
+    return [e for e in res.flight.events if e.get("event") == name]
+
+
+@pytest.mark.parametrize("dialect", ["ardupilot", "px4"])
+async def test_a_strong_wind_is_flown_and_told(dialect, map1):
+    res = await run_demo(map1, dialect, speedup(dialect), mission_cfg=mission_cfg(dialect),
+                         vehicle_overrides={"wind": WindConfig(8.0, 90.0)})
+    assert res.flight.exit_code == EXIT_OK and res.flight.reached, res.flight.reason
+    assert res.breaches == 0 and res.collisions == 0
+    assert _events(res, "wind_strong") and not _events(res, "wind_beyond_limit")
+    assert not _events(res, "cruise_paused")
+
+
+async def test_a_wind_beyond_the_tilt_limit_lands_the_vehicle_before_it_is_blown_away(map1):
+    res = await run_demo(map1, "ardupilot", speedup("ardupilot"), mission_cfg=mission_cfg("ardupilot"),
+                         vehicle_overrides={"wind": WindConfig(12.0, 90.0)})
+    assert res.flight.exit_code == EXIT_WIND and not res.flight.reached
+    assert "wind beyond the vehicle's limit" in res.flight.reason
+    assert res.breaches == 0 and res.collisions == 0
+    (verdict,) = _events(res, "wind_beyond_limit")
+    assert verdict["tilt_deg"] >= 27.0 and verdict["limit_deg"] == pytest.approx(30.0)
+    assert res.flight.left_ground
