@@ -1,5 +1,5 @@
 """`beeline bench cruise`: continuous flight (issue 16) beside the step-by-step flight before it,
-in the same run, on the mock vehicle with its realistic tracking (sim/tracking.py): the paper maps
+in the same run, on the mock vehicle with its realistic tracking (sim/physics/tracking.py): the paper maps
 and one generated map of each suite family, both dialects, ``--rate 20``, speedup 10.
 
 Each row is one flight's summary: the legs' time (vehicle s, takeoff done → goal), the mean

@@ -16,9 +16,9 @@ from typing import TYPE_CHECKING, Any, Callable
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from . import guidance, modes, setpoints, simloop, telemetry
-from .hardening import latlon_problem, position_problem, velocity_problem
+from .link.hardening import latlon_problem, position_problem, velocity_problem
 from .state import Target
-from .streams import ON_REQUEST_ONLY
+from .link.streams import ON_REQUEST_ONLY
 
 if TYPE_CHECKING:
     from .vehicle import MockVehicle

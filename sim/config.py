@@ -12,11 +12,11 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from .dialects import get_dialect
-from .fences import FenceError
-from .obstacles import normalised_shape, obstacles_from_shapes
-from .peers import MAX_PEERS
-from .traffic import TrafficSet
+from .autopilot.dialects import get_dialect
+from .world.fences import FenceError
+from .world.obstacles import normalised_shape, obstacles_from_shapes
+from .link.peers import MAX_PEERS
+from .world.traffic import TrafficSet
 
 Address = tuple[str, int]
 
@@ -92,15 +92,15 @@ class VehicleConfig:
     signing_key: bytes | None = None
     require_signing: bool = False
     seed: int = 0
-    ideal: bool = False                 # exact tracking, no EKF noise (sim/tracking.py)
+    ideal: bool = False                 # exact tracking, no EKF noise (sim/physics/tracking.py)
     fence_capacity: int | None = None   # fence items accepted; None = the dialect's (ArduPilot storage // 8, PX4 64)
     fence_storage_b: int = 560          # ArduPilot's fence storage, bytes (SITL copter); PX4 ignores it
     params: dict[str, float] = field(default_factory=dict, hash=False)
-    signing_state_path: str | None = None   # per-key signing timestamps survive a restart (sim/signing.py)
-    max_peers: int = MAX_PEERS              # answered non---out addresses at most (sim/peers.py)
+    signing_state_path: str | None = None   # per-key signing timestamps survive a restart (sim/link/signing.py)
+    max_peers: int = MAX_PEERS              # answered non---out addresses at most (sim/link/peers.py)
     track_max_samples: int = TRACK_MAX_SAMPLES  # in-memory truth track length (ring buffer)
     strict: bool = True                     # own-code errors fail the run (sim/strict.py)
-    # unmapped physical obstacles and the 360° proximity sensor (sim/obstacles.py, sim/proximity.py)
+    # unmapped physical obstacles and the 360° proximity sensor (sim/world/obstacles.py, sim/world/proximity.py)
     obstacles_path: str | None = None       # GeoJSON polygons (lon/lat) or a scenario JSON's "unmapped"
     unmapped: tuple = ()                    # local NED m from home: (xmin, ymin, xmax, ymax) or ((x, y), ...)
     sensor_range_m: float = 12.0
@@ -110,7 +110,7 @@ class VehicleConfig:
     sensor_rate_hz: float = 10.0            # scans per second of vehicle time (both messages' default rate)
     sensor_outage: tuple[float, float] | None = None   # (start_s, duration_s): no sensor messages at all
     sensors: bool = True                    # publish OBSTACLE_DISTANCE and DISTANCE_SENSOR
-    # crewed traffic published as ADSB_VEHICLE, one per present aircraft per period (sim/traffic.py)
+    # crewed traffic published as ADSB_VEHICLE, one per present aircraft per period (sim/world/traffic.py)
     traffic: TrafficSet | None = None
     traffic_rate_hz: float = 2.0            # simulated time; the 50 Hz wall cap and link faults apply
 

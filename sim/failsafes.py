@@ -13,8 +13,8 @@ from typing import TYPE_CHECKING, Any
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from . import modes, telemetry
-from .events import FAILSAFE_ACTION_WORD
-from .px4_failsafe import FailsafeInputs
+from .autopilot.events import FAILSAFE_ACTION_WORD
+from .autopilot.px4_failsafe import FailsafeInputs
 
 if TYPE_CHECKING:
     from .vehicle import MockVehicle

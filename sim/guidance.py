@@ -1,7 +1,7 @@
 """Guidance: what the autopilot flies towards in each mode — the controller command for one
 physics step (hold, land, RTL phases, GUIDED/OFFBOARD targets, AUTO missions) and the limits.
 
-Local NED metres relative to home, m/s; the command is shaped by sim/flight_profiles.py.
+Local NED metres relative to home, m/s; the command is shaped by sim/autopilot/flight_profiles.py.
 """
 
 from __future__ import annotations
@@ -11,10 +11,10 @@ from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from . import dynamics as dyn
+from .physics import point_mass as dyn
 from . import modes
-from .dialects import GUIDED, HOLD, LAND, MISSION, RTL, TAKEOFF
-from .missions import MAV_MISSION_TYPE_MISSION, MissionItem
+from .autopilot.dialects import GUIDED, HOLD, LAND, MISSION, RTL, TAKEOFF
+from .autopilot.missions import MAV_MISSION_TYPE_MISSION, MissionItem
 
 if TYPE_CHECKING:
     from .vehicle import MockVehicle

@@ -2,7 +2,7 @@
 
 `HANDLERS` maps a message type name to `fn(vehicle, msg, (sysid, compid))`; adding a message is
 registering one handler. Messages addressed to another system or component are counted and
-dropped; MISSION_* go to the mission/fence/rally server (sim/missions.py). Setpoints live in
+dropped; MISSION_* go to the mission/fence/rally server (sim/autopilot/missions.py). Setpoints live in
 sim/setpoints.py, commands in sim/commands.py.
 """
 

@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from . import guidance, telemetry
-from .dialects import GUIDED, LAND, MISSION, RTL, TAKEOFF
+from .autopilot.dialects import GUIDED, LAND, MISSION, RTL, TAKEOFF
 from .state import LANDED_IN_AIR, LANDED_LANDING, LANDED_ON_GROUND, LANDED_TAKEOFF, Target
 
 if TYPE_CHECKING:

@@ -1,7 +1,7 @@
 """SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT: frames, type masks and plausibility of setpoints.
 
 A setpoint becomes the guided (ArduPilot GUIDED) or offboard (PX4) `Target` in local NED metres
-relative to home; implausible ones are refused and counted (sim/hardening.py), never flown.
+relative to home; implausible ones are refused and counted (sim/link/hardening.py), never flown.
 """
 
 from __future__ import annotations
@@ -13,8 +13,8 @@ from typing import TYPE_CHECKING, Any
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from . import failsafes, telemetry
-from .dialects import GUIDED
-from .hardening import latlon_problem, position_problem, velocity_problem
+from .autopilot.dialects import GUIDED
+from .link.hardening import latlon_problem, position_problem, velocity_problem
 from .state import Target
 
 if TYPE_CHECKING:
@@ -115,7 +115,7 @@ def apply_setpoint(v: MockVehicle, mask: int, x: float, y: float, z: float, vx: 
 
 
 def refuse_target(v: MockVehicle, why: str) -> None:
-    """Count (and report once) a target that is never flown towards (sim/hardening.py)."""
+    """Count (and report once) a target that is never flown towards (sim/link/hardening.py)."""
     v.counters["setpoints_rejected"] += 1
     v.counters["targets_implausible"] += 1
     log.info("target refused: %s", why)

@@ -16,11 +16,11 @@ from typing import TYPE_CHECKING
 import pymap3d
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from . import dynamics as dyn
+from .physics import point_mass as dyn
 from . import failsafes, guidance, modes, telemetry
-from .flight_profiles import ShapeInputs
+from .autopilot.flight_profiles import ShapeInputs
 from .state import VehicleState
-from .streams import SENSOR_IDS
+from .link.streams import SENSOR_IDS
 
 if TYPE_CHECKING:
     from .vehicle import MockVehicle
@@ -141,7 +141,7 @@ def periodic(v: MockVehicle) -> None:
             telemetry.send_message_id(v, mid)
     if scan_msgs:
         v._link.send_many(scan_msgs)
-    if v.dialect.is_px4:  # ids 8, 380, 411, 436 that ardupilotmega does not know (sim/events.py)
+    if v.dialect.is_px4:  # ids 8, 380, 411, 436 that ardupilotmega does not know (sim/autopilot/events.py)
         for mid in v._px4_extras.due(t):
             v._send_msg(telemetry.px4_extra(v, mid))
 

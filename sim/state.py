@@ -31,7 +31,7 @@ class VehicleState:
     landed_state: int
     breach_count: int
     in_breach: bool
-    collision_count: int = 0    # entries into unmapped obstacles (sim/collisions.py)
+    collision_count: int = 0    # entries into unmapped obstacles (sim/world/collisions.py)
     in_collision: bool = False
 
 

@@ -3,7 +3,7 @@
 Two kinds of failure are kept apart:
 
 - hostile input — bytes from the network that do not parse (bad CRC, truncated, garbage, forged
-  signatures) — is counted and dropped in every mode (sim/link.py); it never stops the vehicle;
+  signatures) — is counted and dropped in every mode (sim/link/transport.py); it never stops the vehicle;
 - an exception in the vehicle's own code — a handler given a well-formed message, a command, the
   physics step, a telemetry stream — is a bug of the mock. It is always logged and counted as
   before (`rx_handler_errors`, `sim_errors`). With `VehicleConfig.strict` (the default for library

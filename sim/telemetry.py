@@ -1,8 +1,8 @@
 """Outgoing telemetry: one generator per streamed / requested message id, and STATUSTEXT.
 
 `GENERATORS` maps a MAVLink message id to the function that builds it from the vehicle; adding a
-stream is registering one generator (rates live in sim/streams.py). Reported positions are the
-truth plus the GPS glitch offset and the EKF noise (sim/tracking.py); units as MAVLink wants them.
+stream is registering one generator (rates live in sim/link/streams.py). Reported positions are the
+truth plus the GPS glitch offset and the EKF noise (sim/physics/tracking.py); units as MAVLink wants them.
 """
 
 from __future__ import annotations
@@ -16,9 +16,9 @@ import pymap3d
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from . import failsafes, guidance, modes
-from .dialects import GUIDED, LAND, MISSION, RTL, TAKEOFF
+from .autopilot.dialects import GUIDED, LAND, MISSION, RTL, TAKEOFF
 from .faults import PX4_AT_REST_CLEARS_AFTER_ARM_S
-from .events import (MSG_ID_CURRENT_EVENT_SEQUENCE, MSG_ID_LINK_NODE_STATUS, MSG_ID_TIME_ESTIMATE_TO_TARGET,
+from .autopilot.events import (MSG_ID_CURRENT_EVENT_SEQUENCE, MSG_ID_LINK_NODE_STATUS, MSG_ID_TIME_ESTIMATE_TO_TARGET,
                      events_for_statustext, pack_current_mode, pack_link_node_status, pack_time_estimate_to_target)
 
 if TYPE_CHECKING:
@@ -49,7 +49,7 @@ CAPABILITIES = {
 
 def statustext(v: MockVehicle, text: str, severity: int, report: str | None = None) -> None:
     """STATUSTEXT to every link (ArduPilot); PX4: to ground-station links only, plus the EVENTs PX4
-    sends with it to all (sim/events.py REPORTS[``report`` or ``text``])."""
+    sends with it to all (sim/autopilot/events.py REPORTS[``report`` or ``text``])."""
     log.info("STATUSTEXT %s", text)
     msg = v._mav.statustext_encode(severity, text.encode("ascii", "replace")[:50])
     if not v.dialect.is_px4:
@@ -83,7 +83,7 @@ def send_message_id(v: MockVehicle, mid: int) -> None:
 
 
 def reported_ne(v: MockVehicle) -> tuple[float, float]:
-    """Reported horizontal position: truth + GPS glitch offset + EKF noise (sim/tracking.py)."""
+    """Reported horizontal position: truth + GPS glitch offset + EKF noise (sim/physics/tracking.py)."""
     dn, de = v.faults.gps_offset_ne_m(v._sim_time_s)
     en, ee, _ = v._tracker.ekf_ned_m
     return v._pm.north_m + dn + en, v._pm.east_m + de + ee
@@ -112,7 +112,7 @@ def battery_mv(v: MockVehicle) -> int:
 
 
 def px4_extra(v: MockVehicle, mid: int) -> Any:
-    """One of PX4's extra onboard-link messages (sim/events.py), hand-packed."""
+    """One of PX4's extra onboard-link messages (sim/autopilot/events.py), hand-packed."""
     if mid == MSG_ID_LINK_NODE_STATUS:
         return pack_link_node_status(int(v._sim_time_s * 1e6), v.counters["tx_messages"],
                                      v.counters["rx_messages"])
@@ -307,7 +307,7 @@ def gen_autopilot_version(v: MockVehicle) -> Any:
 
 
 def _sensor_scan(v: MockVehicle) -> Any:
-    """The proximity scan now (true pose; sim/proximity.py), None in an outage or after a dropout."""
+    """The proximity scan now (true pose; sim/world/proximity.py), None in an outage or after a dropout."""
     pm = v._pm
     scan = v.proximity.scan(v._sim_time_s, pm.north_m, pm.east_m, pm.yaw_rad)
     return None if scan is None or scan.dropped else scan
@@ -334,7 +334,7 @@ def _clamp(x: float, lo: int, hi: int) -> int:
 
 
 def gen_adsb_vehicle(v: MockVehicle) -> Any:
-    """One ADSB_VEHICLE per aircraft present now (sim/traffic.py), as an autopilot forwards what its
+    """One ADSB_VEHICLE per aircraft present now (sim/world/traffic.py), as an autopilot forwards what its
     ADS-B receiver hears: geometric altitude AMSL, course over ground, light aircraft, VFR squawk."""
     traffic = v.config.traffic
     if traffic is None:

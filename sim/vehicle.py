@@ -1,6 +1,6 @@
 """The mock vehicle: a MAVLink 2 peer over UDP (asyncio) wrapped around the point-mass dynamics.
 
-`MockVehicle` owns the vehicle's state and one `Link` (UDP socket, codecs, signing; sim/link.py),
+`MockVehicle` owns the vehicle's state and one `Link` (UDP socket, codecs, signing; sim/link/transport.py),
 one background task (the fixed-step simulation loop, sim/simloop.py) and the timers used for
 injected latency; all are created in `__aenter__` and torn down in `__aexit__`. The rest lives in
 one module per concept, as functions of the vehicle:
@@ -9,9 +9,9 @@ one module per concept, as functions of the vehicle:
                      SET_POSITION_TARGET_* and COMMAND_LONG/INT ones, commands by MAV_CMD id)
 - sim/modes.py       modes, arming, takeoff/touchdown;   sim/guidance.py  what each mode flies
 - sim/failsafes.py   fence, GCS-loss, battery, PX4 offboard-loss failsafes
-- sim/telemetry.py   message id -> generator registry;    sim/streams.py   stream rates
-- sim/missions.py, sim/fences.py  mission/fence/rally upload-download, fence geometry
-- sim/obstacles.py, sim/collisions.py, sim/proximity.py  unmapped obstacles, collision truth,
+- sim/telemetry.py   message id -> generator registry;    sim/link/streams.py   stream rates
+- sim/autopilot/missions.py, sim/world/fences.py  mission/fence/rally upload-download, fence geometry
+- sim/world/obstacles.py, sim/world/collisions.py, sim/world/proximity.py  unmapped obstacles, collision truth,
                      the 360° proximity sensor (OBSTACLE_DISTANCE, DISTANCE_SENSOR)
 - sim/strict.py      strict mode: an error of the vehicle's own code fails the run
                      (VehicleConfig.strict, default True; `python -m sim` runs lenient)
@@ -35,32 +35,32 @@ from typing import Any, Callable
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from . import dynamics as dyn
+from .physics import point_mass as dyn
 from . import handlers, modes, simloop, telemetry
-from .collisions import CollisionMonitor
+from .world.collisions import CollisionMonitor
 from .config import DEFAULT_HOME, TRACK_MAX_SAMPLES, Address, VehicleConfig
-from .dialects import Dialect, get_dialect
-from .events import Px4Extras
+from .autopilot.dialects import Dialect, get_dialect
+from .autopilot.events import Px4Extras
 from .faults import Faults
-from .fences import (CMD_RETURN_POINT, FENCE_COMMANDS, FenceError, FenceMonitor, Origin, Zone, load_fence_file,
+from .world.fences import (CMD_RETURN_POINT, FENCE_COMMANDS, FenceError, FenceMonitor, Origin, Zone, load_fence_file,
                      rows_from_zones, storage_bytes, zones_from_rows)
-from .flight_profiles import Shaper, extra_defaults
-from .link import Link
+from .autopilot.flight_profiles import Shaper, extra_defaults
+from .link.transport import Link
 from .log import TruthLog
-from .missions import (MAV_MISSION_ACCEPTED, MAV_MISSION_ERROR, MAV_MISSION_INVALID, MAV_MISSION_TYPE_FENCE, MAV_MISSION_TYPE_MISSION,
+from .autopilot.missions import (MAV_MISSION_ACCEPTED, MAV_MISSION_ERROR, MAV_MISSION_INVALID, MAV_MISSION_TYPE_FENCE, MAV_MISSION_TYPE_MISSION,
                        MissionItem, MissionServer)
-from .obstacles import field_for
-from .params import ARDUPILOT_DEFAULTS, PX4_DEFAULTS, ParamStore
-from .proximity import ProximitySensor
-from .px4_failsafe import Px4Failsafe
-from .signing import SigningGuard
+from .world.obstacles import field_for
+from .autopilot.params import ARDUPILOT_DEFAULTS, PX4_DEFAULTS, ParamStore
+from .world.proximity import ProximitySensor
+from .autopilot.px4_failsafe import Px4Failsafe
+from .link.signing import SigningGuard
 from .simloop import LOG_RATE_HZ, PHYSICS_DT_S
 from .state import Target, VehicleState
-from .streams import SENSOR_IDS, TRAFFIC_IDS, StreamSchedule
+from .link.streams import SENSOR_IDS, TRAFFIC_IDS, StreamSchedule
 from .strict import ErrorTrap, SimulationError
 from .thread_runner import ThreadRunner
-from .tracking import Tracker, profile_for
-from .traffic import TrafficTruth
+from .physics.tracking import Tracker, profile_for
+from .world.traffic import TrafficTruth
 
 __all__ = ["DEFAULT_HOME", "TRACK_MAX_SAMPLES", "MockVehicle", "SimulationError", "VehicleConfig", "VehicleState"]
 
@@ -85,7 +85,7 @@ class MockVehicle:
         self.origin = Origin(lat, lon, alt)
         self._home_yaw_rad = math.radians(hdg)
         defaults = dict(PX4_DEFAULTS if self.dialect.is_px4 else ARDUPILOT_DEFAULTS)
-        defaults.update(extra_defaults(self.dialect.name))  # takeoff/land/stick profiles (sim/flight_profiles.py)
+        defaults.update(extra_defaults(self.dialect.name))  # takeoff/land/stick profiles (sim/autopilot/flight_profiles.py)
         sys_param = "MAV_SYS_ID" if self.dialect.is_px4 else "SYSID_THISMAV"
         defaults[sys_param] = (config.sysid, defaults[sys_param][1])
         self.params = ParamStore(defaults, self.dialect.params_bytewise, config.params)
@@ -106,7 +106,7 @@ class MockVehicle:
         if config.fences_path is not None:
             zones = load_fence_file(config.fences_path, self.origin)
             self._install_fence(zones, update_list=True)
-        # unmapped obstacles: collision truth and the proximity sensor (sim/obstacles.py, sim/proximity.py)
+        # unmapped obstacles: collision truth and the proximity sensor (sim/world/obstacles.py, sim/world/proximity.py)
         self.obstacles = field_for(config.unmapped, config.obstacles_path, self.origin)
         self.collisions = CollisionMonitor(self.obstacles)
         self.proximity = ProximitySensor(self.obstacles, config.sensor_range_m, config.sensor_sectors,
@@ -242,7 +242,7 @@ class MockVehicle:
 
     @property
     def collision_count(self) -> int:
-        """Entries of the true position into an unmapped obstacle (sim/collisions.py)."""
+        """Entries of the true position into an unmapped obstacle (sim/world/collisions.py)."""
         return self.collisions.collision_count
 
     @property

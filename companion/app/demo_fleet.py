@@ -1,5 +1,5 @@
 """``beeline demo`` of a fleet map (a scenario with ``vehicles``): one mock vehicle per entry,
-each with its home at its start (``sim.fleet.MockFleet``: own UDP endpoint and sysid, the truth
+each with its home at its start (``sim.MockFleet``: own UDP endpoint and sysid, the truth
 of every pair's separation) in a process of their own (``sim.fleet_process``: the vehicles are
 other computers, and one process cannot run six of them and their companion at speedup 5), the
 map's ``traffic`` published to all of them as ADSB_VEHICLE, and one companion flying them all
@@ -26,7 +26,7 @@ if TYPE_CHECKING:
     from companion.fleet.scenario import FleetScenario
     from companion.flight.mission import MissionConfig
     from companion.geo.frames import LocalFrame
-    from sim.traffic import TrafficSet
+    from sim import TrafficSet
 
 
 @dataclass(slots=True)
@@ -86,8 +86,8 @@ class FleetDemoResult:
 
 def traffic_for_sim(fleet: FleetScenario, anchor: LocalFrame) -> TrafficSet | None:
     """The scenario's traffic (local north/east, altitude above the origin) as the mock's
-    geodetic :class:`sim.traffic.TrafficSet`."""
-    from sim.traffic import TrafficSet
+    geodetic :class:`sim.TrafficSet`."""
+    from sim import TrafficSet
 
     if not fleet.traffic:
         return None
@@ -124,7 +124,7 @@ async def run_fleet_demo(map_path: str | Path, dialect: str = defaults.DEMO_DIAL
     from companion.flight.demo import place_map, vehicle_fence_file
     from companion.flight.flightlog import zones_json
     from sim import VehicleConfig
-    from sim.fleet_process import FleetProcess
+    from sim import FleetProcess
 
     fs, anchor, _start, _goal, scenario = place_map(map_path)
     fleet = read_fleet(str(map_path), scenario)

@@ -34,7 +34,7 @@ from companion.geo.obstacles import ObstacleSet
 LEAD_FRACTIONS = (1.0, 0.85, 0.7, 0.55, 0.42, 0.3, 0.2, 0.12)
 #: The autopilots' velocity-response lag (s) the turn rule assumes: real ArduCopter SITL kept its
 #: truth track within 0.12 m of a corner's targets, PX4 SITL strayed 0.2–1 m
-#: (docs/benchmarks.md; sim/tracking.py models the same with these lags).
+#: (docs/benchmarks.md; sim/physics/tracking.py models the same with these lags).
 TRACKING_LAG_S = {"ardupilot": 0.3, "px4": 0.8}
 #: How far a lagging vehicle goes on its way before it turns, in lags of its speed (the
 #: overshoot point of :func:`pick_lead`).

@@ -175,7 +175,7 @@ async def test_map1_fences_too_many_for_the_autopilot_are_fitted_and_flown(map1,
     """Map #1 is 80 fence items (20 rectangles, 684 B); ArduCopter takes 560 B (and 70 items),
     PX4 64 items: the refused upload is fitted and retried. 70 items of rectangles are always
     over 560 B on ArduCopter, so a fit by item count alone is refused a second time."""
-    from sim.fences import storage_bytes
+    from sim.world.fences import storage_bytes
 
     log = tmp_path / "f.jsonl"
     held = []

@@ -19,7 +19,7 @@ from companion.flight.mission import FLIGHT_TRACKING_BUDGET_M, MissionConfig
 from companion.planning.config import PlannerConfig
 from companion.sensing import SensorConfig
 from sim import MockVehicle, VehicleConfig
-from sim.tracking import PX4_TRACKING
+from sim.physics.tracking import PX4_TRACKING
 
 pytestmark = [pytest.mark.timeout(150), pytest.mark.slow]
 

@@ -40,7 +40,7 @@ def test_wrap_and_restart():
 
 
 def test_request_event_frame_and_the_mocks_answer():
-    from sim.events import EVENTS, Px4Extras, raw_frame
+    from sim.autopilot.events import EVENTS, Px4Extras, raw_frame
 
     mav = mav2.MAVLink(None, srcSystem=255, srcComponent=191)
     frame = RequestEvent(1, 1, 0, 2).pack(mav)

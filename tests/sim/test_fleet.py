@@ -1,4 +1,4 @@
-"""The mock fleet (sim/fleet.py): several vehicles on one loop, the separation truth and its log."""
+"""The mock fleet (sim/fleet/fleet.py): several vehicles on one loop, the separation truth and its log."""
 
 from __future__ import annotations
 
@@ -17,10 +17,10 @@ from hypothesis import strategies as st
 from pymavlink import mavutil
 
 from sim import VehicleConfig
-from sim.fleet import MockFleet, min_pair_distance
-from sim.fences import Origin
+from sim.fleet.fleet import MockFleet, min_pair_distance
+from sim.world.fences import Origin
 from sim.log import read_log
-from sim.traffic import TrafficSet
+from sim.world.traffic import TrafficSet
 
 MAV = mavutil.mavlink
 LAT0, LON0, ALT0 = 47.3977, 8.5456, 488.0

@@ -1,4 +1,4 @@
-"""`python -m sim --vehicles N` and `--traffic FILE` (sim/fleet_cli.py): start lines, clean stop, bad input."""
+"""`python -m sim --vehicles N` and `--traffic FILE` (sim/fleet/fleet_cli.py): start lines, clean stop, bad input."""
 
 from __future__ import annotations
 
@@ -14,8 +14,8 @@ from pymavlink import mavutil
 
 from sim import SimProcess
 from sim.cli import build_parser, config_from_args, main
-from sim.fences import Origin
-from sim.fleet_cli import fleet_configs
+from sim.world.fences import Origin
+from sim.fleet.fleet_cli import fleet_configs
 from sim.log import read_log
 from tests.processes import read_lines
 

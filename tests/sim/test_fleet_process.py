@@ -1,4 +1,4 @@
-"""The mock fleet in a child process (sim/fleet_process.py): it starts, answers on one endpoint per
+"""The mock fleet in a child process (sim/fleet/fleet_process.py): it starts, answers on one endpoint per
 vehicle, hands the truth back when stopped, and dies with a parent killed outright."""
 
 from __future__ import annotations
@@ -15,8 +15,8 @@ from pathlib import Path
 import pytest
 
 from sim import VehicleConfig
-from sim.fences import Origin
-from sim.fleet_process import FleetProcess
+from sim.world.fences import Origin
+from sim.fleet.fleet_process import FleetProcess
 from tests.processes import alive
 
 pytestmark = pytest.mark.timeout(90)
@@ -51,7 +51,7 @@ def test_the_fleet_process_dies_with_a_parent_killed_outright():
         import asyncio, sys
         sys.path.insert(0, %r)
         from tests.sim.test_fleet_process import _configs
-        from sim.fleet_process import FleetProcess
+        from sim.fleet.fleet_process import FleetProcess
 
         async def main():
             async with FleetProcess(_configs(2)) as fp:

@@ -16,7 +16,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from sim import SimProcess
 from sim.cli import main
 from sim.log import read_log
-from sim.peers import MAX_PEERS, PeerTable
+from sim.link.peers import MAX_PEERS, PeerTable
 
 MAV = mavutil.mavlink
 KEY = bytes(range(32))

@@ -21,11 +21,11 @@ from shapely import affinity
 from shapely.geometry import LineString, Polygon, box
 
 from sim import cli
-from sim.collisions import CollisionMonitor
-from sim.fences import FenceError, Origin
+from sim.world.collisions import CollisionMonitor
+from sim.world.fences import FenceError, Origin
 from sim.log import read_log
-from sim.obstacles import Obstacle, ObstacleField, load_obstacle_file, obstacles_from_shapes
-from sim.proximity import SUBRAYS, ProximitySensor
+from sim.world.obstacles import Obstacle, ObstacleField, load_obstacle_file, obstacles_from_shapes
+from sim.world.proximity import SUBRAYS, ProximitySensor
 
 HOME = (47.3977, 8.5456, 488.0)
 

@@ -11,10 +11,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from sim import VehicleConfig
-from sim.dialects import ARDUPILOT, PX4, get_dialect
-from sim.dynamics import GoTo, Idle, Land, Limits, PointMass, Velocity, step
-from sim.fences import FenceError, FenceMonitor, Origin, Zone, load_fence_file
-from sim.params import ARDUPILOT_DEFAULTS, PX4_DEFAULTS, ParamStore
+from sim.autopilot.dialects import ARDUPILOT, PX4, get_dialect
+from sim.physics.point_mass import GoTo, Idle, Land, Limits, PointMass, Velocity, step
+from sim.world.fences import FenceError, FenceMonitor, Origin, Zone, load_fence_file
+from sim.autopilot.params import ARDUPILOT_DEFAULTS, PX4_DEFAULTS, ParamStore
 
 ORIGIN = Origin(47.3977, 8.5456, 488.0)
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import struct
 
 from companion.mavlink.px4_event_catalog import BASE_TYPES, default_catalog
-from sim.events import EVENTS, REPORTS, event_id, pack_event
+from sim.autopilot.events import EVENTS, REPORTS, event_id, pack_event
 
 
 def test_every_mock_event_is_a_px4_event_with_its_text_and_arguments():

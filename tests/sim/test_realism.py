@@ -17,10 +17,10 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega, development
 from pymavlink.generator.mavcrc import x25crc
 
-from sim import dynamics as dyn
-from sim.events import CRC_EXTRA, EVENTS, event_id, events_for_statustext
+from sim.physics import point_mass as dyn
+from sim.autopilot.events import CRC_EXTRA, EVENTS, event_id, events_for_statustext
 from sim.log import read_log
-from sim.tracking import ARDUPILOT_TRACKING, PX4_TRACKING, Tracker
+from sim.physics.tracking import ARDUPILOT_TRACKING, PX4_TRACKING, Tracker
 
 MAV = mavutil.mavlink
 NAN = float("nan")

@@ -12,7 +12,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sim import MockVehicle, VehicleConfig
 from sim.cli import main
-from sim.signing import SigningGuard, SigningStateError, TICKS_PER_S, now_ticks
+from sim.link.signing import SigningGuard, SigningStateError, TICKS_PER_S, now_ticks
 
 M = mavlink
 KEY = bytes(range(32))
@@ -157,7 +157,7 @@ def test_corrupt_state_file_is_a_one_line_error(tmp_path, capsys):
         SigningGuard(KEY, bad)
     bad.write_text(json.dumps({"version": 1, "keys": {"x": {"timestamp": "soon"}}}))
     SigningGuard(KEY, bad)  # another key's entry is not ours to judge
-    fp = __import__("sim.signing", fromlist=["key_fingerprint"]).key_fingerprint(KEY)
+    fp = __import__("sim.link.signing", fromlist=["key_fingerprint"]).key_fingerprint(KEY)
     bad.write_text(json.dumps({"version": 1, "keys": {fp: {"timestamp": "soon"}}}))
     with pytest.raises(SigningStateError):
         SigningGuard(KEY, bad)

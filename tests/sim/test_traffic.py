@@ -1,4 +1,4 @@
-"""Simulated crewed traffic (sim/traffic.py): the file's validation, interpolation, ADSB_VEHICLE on the
+"""Simulated crewed traffic (sim/world/traffic.py): the file's validation, interpolation, ADSB_VEHICLE on the
 wire (decoded by pymavlink) and the vehicle's truth of its closest approach."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import pytest
 from pymavlink import mavutil
 
 from sim import VehicleConfig
-from sim.traffic import TrafficSet, TrafficTruth, load_traffic
+from sim.world.traffic import TrafficSet, TrafficTruth, load_traffic
 
 MAV = mavutil.mavlink
 LAT0, LON0, ALT0 = 47.3977, 8.5456, 488.0

@@ -17,12 +17,12 @@ from typing import Any, Callable
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from .config import Address, VehicleConfig
-from .events import GcsPeers, raw_frame
-from .faults import Faults
+from ..config import Address, VehicleConfig
+from ..autopilot.events import GcsPeers, raw_frame
+from ..faults import Faults
 from .peers import PeerTable
 from .signing import SigningGuard
-from .strict import ErrorTrap
+from ..strict import ErrorTrap
 
 log = logging.getLogger(__name__)
 
@@ -90,7 +90,7 @@ class Link:
         self.signer: SigningGuard | None = None
         if config.signing_key is not None:
             # pymavlink's own check records a stream's timestamp before the signature is verified;
-            # the guard verifies first and persists the timestamps (sim/signing.py)
+            # the guard verifies first and persists the timestamps (sim/link/signing.py)
             self.signer = SigningGuard(config.signing_key, config.signing_state_path)
             self.signer.install(self.mav, sign_outgoing=True)
             self.signer.install(self.rx)
@@ -277,7 +277,7 @@ class Link:
         if msg.get_msgId() == M.MAVLINK_MSG_ID_HEARTBEAT:
             self.gcs_peers.note_heartbeat(addr, msg.type)  # which links hear PX4's STATUSTEXT
         # a peer only after a valid message, capped; with --require-signing the codec has already
-        # dropped every protected message that is not validly signed (sim/peers.py)
+        # dropped every protected message that is not validly signed (sim/link/peers.py)
         if self.peers.heard(addr, time.monotonic()):
             self.peer_ids[addr] = src
         self._on_message(msg, src)

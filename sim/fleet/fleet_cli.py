@@ -18,11 +18,11 @@ import math
 import sys
 from typing import Any
 
-from .config import VehicleConfig
-from .fences import Origin
+from ..config import VehicleConfig
+from ..world.fences import Origin
 from .fleet import MockFleet
-from .signals import stop_on_signals, until_stopped
-from .traffic import TrafficSet, load_traffic
+from ..signals import stop_on_signals, until_stopped
+from ..world.traffic import TrafficSet, load_traffic
 
 MAX_VEHICLES = 64
 

@@ -22,8 +22,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .config import VehicleConfig
-from .traffic import TrafficSet
+from ..config import VehicleConfig
+from ..world.traffic import TrafficSet
 
 
 @dataclass

@@ -6,14 +6,14 @@ Geometry is in the vehicle's local frame (x = north_m, y = east_m from home), as
 - `VehicleConfig.unmapped`: each shape a rectangle (xmin, ymin, xmax, ymax) or a tuple of (x, y)
   polygon vertices, in metres relative to home;
 - `VehicleConfig.obstacles_path` (`--obstacles FILE`): a GeoJSON FeatureCollection of Polygon
-  features (and Points with `radius_m`) in lon/lat, read by sim/fences.py's reader (the exclusion
+  features (and Points with `radius_m`) in lon/lat, read by sim/world/fences.py's reader (the exclusion
   role is implied; an `inclusion` feature is refused), or a local scenario JSON whose `unmapped`
   key lists rectangles / polygons in the scenario frame (through its `origin` when it has one,
   else relative to home).
 
 `ObstacleField` holds them with the edges as one (K, 4) array for the vectorised ray caster
 (`cast`: every ray against every nearby edge at once, numpy) and answers point containment for the
-collision truth (sim/collisions.py). Deliberately independent of `companion`.
+collision truth (sim/world/collisions.py). Deliberately independent of `companion`.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
-from .fences import FenceError, Origin, _from_geojson
+from .fences import FenceError, Origin, from_geojson
 
 _EPS = 1e-9
 
@@ -114,7 +114,7 @@ def load_obstacle_file(path: str | Path, origin: Origin) -> list[Obstacle]:
             raise FenceError("expected a JSON object")
         if data.get("type") == "FeatureCollection":
             out = []
-            for i, z in enumerate(_from_geojson(data, origin)):
+            for i, z in enumerate(from_geojson(data, origin)):
                 if z.inclusion:
                     raise FenceError(f"feature {z.name!r}: an unmapped obstacle cannot be an inclusion zone")
                 out.append(Obstacle(z.name or f"feature {i}", z.shape))

@@ -1,7 +1,7 @@
 """Command line of the mock vehicle (`python -m sim`, `beeline sim`): parse options, run until SIGINT/SIGTERM.
 
 Prints exactly one line on stdout once the socket is bound: "SIM LISTEN HOST PORT" (with --vehicles
-N > 1: one "SIM LISTEN HOST PORT SYSID" line per vehicle once all are bound; sim/fleet_cli.py). Exit codes:
+N > 1: one "SIM LISTEN HOST PORT SYSID" line per vehicle once all are bound; sim/fleet/fleet_cli.py). Exit codes:
 0 after a clean stop, 2 for bad options or unreadable fence / signing-state files — always ONE
 line on stderr naming the option or file (the parser's `error` is overridden: no usage dump).
 The vehicle runs lenient (its own errors are logged, sim/strict.py); with BEELINE_SIM_STRICT=1
@@ -22,13 +22,13 @@ import re
 import sys
 from pathlib import Path
 
-from . import fleet_cli
-from .cli_sensors import add_sensor_options, check_obstacles, sensor_kwargs
-from .fences import FenceError, Origin, load_fence_file
-from .signals import stop_on_signals, until_stopped
-from .signing import SigningStateError
-from .strict import STRICT_ENV, SimulationError
-from .vehicle import DEFAULT_HOME, MockVehicle, VehicleConfig
+from ..fleet import fleet_cli
+from .sensors import add_sensor_options, check_obstacles, sensor_kwargs
+from ..world.fences import FenceError, Origin, load_fence_file
+from ..signals import stop_on_signals, until_stopped
+from ..link.signing import SigningStateError
+from ..strict import STRICT_ENV, SimulationError
+from ..vehicle import DEFAULT_HOME, MockVehicle, VehicleConfig
 
 MAX_INSTANCE = 255                      # -I: keeps 14550 + 10*N a valid port
 MAX_FENCE_FILE_BYTES = 64 * 1024 * 1024  # --fences larger than this is refused before it is read
@@ -203,8 +203,8 @@ def build_parser(prog: str = "python -m sim") -> argparse.ArgumentParser:
     p.add_argument("--fence-storage", type=_int_in(5), default=560, metavar="BYTES",
                    help="ardupilot's fence storage (default 560, SITL copter): an upload needing more (4 + 2 + 8 per "
                         "polygon vertex + 13 per circle) -> \"Fence exceeds storage size\", MISSION_ACK ERROR")
-    add_sensor_options(p)  # --obstacles, --sensor-*, --no-sensors (sim/cli_sensors.py)
-    fleet_cli.add_fleet_options(p)  # --vehicles, --fleet-spacing, --separation, --traffic (sim/fleet_cli.py)
+    add_sensor_options(p)  # --obstacles, --sensor-*, --no-sensors (sim/cli/sensors.py)
+    fleet_cli.add_fleet_options(p)  # --vehicles, --fleet-spacing, --separation, --traffic (sim/fleet/fleet_cli.py)
     p.add_argument("-v", "--verbose", action="count", default=0, help="log more (-v info, -vv debug) to stderr")
     return p
 

@@ -11,7 +11,7 @@ turns that into what ArduCopter SITL was seen doing without an RC transmitter:
 - LAND descends at LAND_SPEED_HIGH (0 = WPNAV_SPEED_DN) above LAND_ALT_LOW, at LAND_SPEED below
   it: ~27 s from 15 m to disarmed.
 
-It also moves every position target by the tracker's wander (sim/tracking.py). Pure: the caller
+It also moves every position target by the tracker's wander (sim/physics/tracking.py). Pure: the caller
 passes the state, `shape()` returns the command to integrate.
 """
 
@@ -20,8 +20,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Protocol
 
-from . import dynamics as dyn
-from .tracking import Tracker
+from ..physics import point_mass as dyn
+from ..physics.tracking import Tracker
 
 # ArduCopter parameters the profiles read (name: (default, MAV_PARAM_TYPE)); LAND_SPEED's real default is 50 cm/s.
 ARDUPILOT_EXTRA_DEFAULTS: dict[str, tuple[float, int]] = {
@@ -46,7 +46,7 @@ class ParamSource(Protocol):
 
 
 def extra_defaults(dialect: str) -> dict[str, tuple[float, int]]:
-    """Parameters added to (or overriding) the dialect's defaults in sim/params.py."""
+    """Parameters added to (or overriding) the dialect's defaults in sim/autopilot/params.py."""
     return dict(PX4_EXTRA_DEFAULTS if dialect == "px4" else ARDUPILOT_EXTRA_DEFAULTS)
 
 

@@ -34,9 +34,9 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_EKF_STATUS_REPORT: 1.0,    # ArduPilot only (EXTENDED_STATUS group)
     M.MAVLINK_MSG_ID_ESTIMATOR_STATUS: 0.5,     # PX4 only (its "normal" MAVLink mode rate)
 }
-# The proximity sensor (sim/proximity.py): one scan feeds both; default rate VehicleConfig.sensor_rate_hz.
+# The proximity sensor (sim/world/proximity.py): one scan feeds both; default rate VehicleConfig.sensor_rate_hz.
 SENSOR_IDS = (M.MAVLINK_MSG_ID_OBSTACLE_DISTANCE, M.MAVLINK_MSG_ID_DISTANCE_SENSOR)
-# Crewed traffic (sim/traffic.py): one ADSB_VEHICLE per present aircraft; rate VehicleConfig.traffic_rate_hz.
+# Crewed traffic (sim/world/traffic.py): one ADSB_VEHICLE per present aircraft; rate VehicleConfig.traffic_rate_hz.
 TRAFFIC_IDS = (M.MAVLINK_MSG_ID_ADSB_VEHICLE,)
 NOT_STREAMED_BY = {"ardupilot": M.MAVLINK_MSG_ID_ESTIMATOR_STATUS, "px4": M.MAVLINK_MSG_ID_EKF_STATUS_REPORT}
 ON_REQUEST_ONLY = (M.MAVLINK_MSG_ID_AUTOPILOT_VERSION,)

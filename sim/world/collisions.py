@@ -1,6 +1,6 @@
 """Collision truth: the TRUE position entering an unmapped obstacle, counted like a fence breach.
 
-Edge-triggered per obstacle (sim/fences.py's FenceMonitor counts breaches the same way): an entry
+Edge-triggered per obstacle (sim/world/fences.py's FenceMonitor counts breaches the same way): an entry
 counts once, staying inside counts nothing more, leaving and re-entering counts again. The vehicle
 is a point and the obstacles are prisms of unlimited height, so a collision is counted on the
 ground too (a home inside an obstacle is a collision at boot). The vehicle flies on — the count

@@ -104,7 +104,7 @@ def load_fence_file(path: str | Path, origin: Origin) -> list[Zone]:
             if not isinstance(data, dict):
                 raise FenceError(f"{path}: expected a JSON object")
             if data.get("type") == "FeatureCollection":
-                return _from_geojson(data, origin)
+                return from_geojson(data, origin)
             if data.get("fileType") == "Plan" or "geoFence" in data:
                 return _from_plan(data, origin)
             if data.get("frame") == "local_ned":
@@ -126,7 +126,7 @@ def _num(v: object, what: str) -> float:
     return float(v)
 
 
-def _from_geojson(data: dict, origin: Origin) -> list[Zone]:
+def from_geojson(data: dict, origin: Origin) -> list[Zone]:
     zones: list[Zone] = []
     for i, feat in enumerate(data.get("features") or []):
         geom = feat.get("geometry") or {}

@@ -24,10 +24,10 @@ from typing import Any, Sequence
 import numpy as np
 import pymap3d
 
-from .config import VehicleConfig
-from .log import TruthLog
-from .traffic import TrafficSet
-from .vehicle import MockVehicle
+from ..config import VehicleConfig
+from ..log import TruthLog
+from ..world.traffic import TrafficSet
+from ..vehicle import MockVehicle
 
 FLEET_LOG_RATE_HZ = 5.0     # fleet_sample records per simulated second at most
 MIN_TICK_WALL_S = 0.002

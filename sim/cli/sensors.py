@@ -13,9 +13,9 @@ import math
 from pathlib import Path
 from typing import Any, Callable
 
-from .config import MAX_RANGE_M
-from .fences import FenceError, Origin
-from .obstacles import load_obstacle_file
+from ..config import MAX_RANGE_M
+from ..world.fences import FenceError, Origin
+from ..world.obstacles import load_obstacle_file
 
 MAX_OBSTACLE_FILE_BYTES = 64 * 1024 * 1024
 
