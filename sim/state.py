@@ -35,7 +35,7 @@ class VehicleState:
     in_collision: bool = False
 
 
-@dataclass(slots=True)
+@dataclass(frozen=True, slots=True)
 class Target:
     """Guided/offboard target in local NED. kind: 'pos' | 'vel' | 'takeoff'."""
 

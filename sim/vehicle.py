@@ -1,24 +1,18 @@
-"""The mock vehicle: a MAVLink 2 peer over UDP (asyncio) wrapped around the point-mass dynamics.
+"""The mock vehicle: a thin composition of the systems it imitates, and its lifecycle.
 
-`MockVehicle` owns the vehicle's state and one `Link` (UDP socket, codecs, signing; sim/link/transport.py),
-one background task (the fixed-step simulation loop, sim/simloop.py) and the timers used for
-injected latency; all are created in `__aenter__` and torn down in `__aexit__`. The rest lives in
-one module per concept, as functions of the vehicle:
-
-- sim/handlers.py    message type -> handler registry (sim/setpoints.py, sim/commands.py: the
-                     SET_POSITION_TARGET_* and COMMAND_LONG/INT ones, commands by MAV_CMD id)
-- sim/modes.py       modes, arming, takeoff/touchdown;   sim/guidance.py  what each mode flies
-- sim/failsafes.py   fence, GCS-loss, battery, PX4 offboard-loss failsafes
-- sim/telemetry.py   message id -> generator registry;    sim/link/streams.py   stream rates
-- sim/autopilot/missions.py, sim/world/fences.py  mission/fence/rally upload-download, fence geometry
-- sim/world/obstacles.py, sim/world/collisions.py, sim/world/proximity.py  unmapped obstacles, collision truth,
-                     the 360° proximity sensor (OBSTACLE_DISTANCE, DISTANCE_SENSOR)
-- sim/strict.py      strict mode: an error of the vehicle's own code fails the run
-                     (VehicleConfig.strict, default True; `python -m sim` runs lenient)
+`MockVehicle` owns a body (sim/physics/: point mass, tracking, battery), an autopilot (one class
+per dialect, sim/autopilot/ardupilot.py and sim/autopilot/px4.py: modes, commands, setpoints,
+params, missions, failsafes), a link (sim/link/: UDP, codecs, signing, peers, stream rates) and
+the world (sim/world/: fences, unmapped obstacles, the proximity sensor, collisions, traffic).
+Each fixed physics step the autopilot turns inputs and time into a physics command; telemetry
+(sim/telemetry.py) reads a read-only view of the vehicle. The background task (`run`) steps the
+physics to catch up with wall time x speedup; `step_physics` and `periodic` can also be called
+directly (a sans-IO replay: tests/sim/replay.py).
 
 Simulated time = wall time x speedup; physics runs in fixed simulated steps so a flight is the
 same at any speedup. Every method runs on the vehicle's event-loop thread; the public setters
-hop onto it with call_soon_threadsafe.
+hop onto it with call_soon_threadsafe. Strict mode (sim/strict.py): an error of the vehicle's
+own code fails the run (VehicleConfig.strict, default True; `python -m sim` runs lenient).
 """
 
 from __future__ import annotations
@@ -33,33 +27,36 @@ from collections import deque
 from typing import Any, Callable
 
 import numpy as np
+import pymap3d
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from .physics import point_mass as dyn
-from . import handlers, modes, simloop, telemetry
-from .world.collisions import CollisionMonitor
-from .config import DEFAULT_HOME, TRACK_MAX_SAMPLES, Address, VehicleConfig
+from . import telemetry
+from .autopilot.ardupilot import ArduCopter
+from .autopilot.base import Autopilot
 from .autopilot.dialects import Dialect, get_dialect
-from .autopilot.events import Px4Extras
+from .autopilot.flight_profiles import extra_defaults
+from .autopilot.host import AutopilotStatus
+from .autopilot.missions import (MAV_MISSION_ACCEPTED, MAV_MISSION_ERROR, MAV_MISSION_INVALID, MAV_MISSION_TYPE_FENCE,
+                                 MAV_MISSION_TYPE_MISSION, MissionItem, MissionServer)
+from .autopilot.params import ParamStore
+from .autopilot.px4 import PX4
+from .config import DEFAULT_HOME, TRACK_MAX_SAMPLES, Address, VehicleConfig
 from .faults import Faults
-from .world.fences import (CMD_RETURN_POINT, FENCE_COMMANDS, FenceError, FenceMonitor, Origin, Zone, load_fence_file,
-                     rows_from_zones, storage_bytes, zones_from_rows)
-from .autopilot.flight_profiles import Shaper, extra_defaults
+from .link.signing import SigningGuard
+from .link.streams import SENSOR_IDS, TRAFFIC_IDS, StreamSchedule
 from .link.transport import Link
 from .log import TruthLog
-from .autopilot.missions import (MAV_MISSION_ACCEPTED, MAV_MISSION_ERROR, MAV_MISSION_INVALID, MAV_MISSION_TYPE_FENCE, MAV_MISSION_TYPE_MISSION,
-                       MissionItem, MissionServer)
-from .world.obstacles import field_for
-from .autopilot.params import ARDUPILOT_DEFAULTS, PX4_DEFAULTS, ParamStore
-from .world.proximity import ProximitySensor
-from .autopilot.px4_failsafe import Px4Failsafe
-from .link.signing import SigningGuard
-from .simloop import LOG_RATE_HZ, PHYSICS_DT_S
-from .state import Target, VehicleState
-from .link.streams import SENSOR_IDS, TRAFFIC_IDS, StreamSchedule
+from .physics.battery import Battery
+from .physics.body import Body
+from .physics.point_mass import PointMass
+from .state import VehicleState
 from .strict import ErrorTrap, SimulationError
 from .thread_runner import ThreadRunner
-from .physics.tracking import Tracker, profile_for
+from .world.collisions import CollisionMonitor
+from .world.fences import (CMD_RETURN_POINT, FENCE_COMMANDS, FenceError, FenceMonitor, Origin, Zone, load_fence_file,
+                           rows_from_zones, storage_bytes, zones_from_rows)
+from .world.obstacles import field_for
+from .world.proximity import ProximitySensor
 from .world.traffic import TrafficTruth
 
 __all__ = ["DEFAULT_HOME", "TRACK_MAX_SAMPLES", "MockVehicle", "SimulationError", "VehicleConfig", "VehicleState"]
@@ -67,6 +64,11 @@ __all__ = ["DEFAULT_HOME", "TRACK_MAX_SAMPLES", "MockVehicle", "SimulationError"
 log = logging.getLogger(__name__)
 
 M = mavlink
+PHYSICS_DT_S = 0.02
+MAX_CATCHUP_S = 0.2  # simulated seconds stepped per tick at most (see run)
+LOG_RATE_HZ = 10.0
+TICK_WALL_S = 0.005
+AUTOPILOTS: dict[str, type[Autopilot]] = {"ardupilot": ArduCopter, "px4": PX4}
 
 COUNTERS = ("rx_datagrams", "rx_bytes", "rx_messages", "rx_bad_crc", "rx_garbage_bytes", "rx_truncated",
             "rx_bad_length", "rx_bad_other", "rx_unknown", "rx_unsigned_rejected", "rx_not_for_us",
@@ -81,13 +83,15 @@ class MockVehicle:
     def __init__(self, config: VehicleConfig):
         self.config = config
         self.dialect: Dialect = get_dialect(config.dialect)
+        ap_class = AUTOPILOTS[self.dialect.name]
         lat, lon, alt, hdg = config.home
         self.origin = Origin(lat, lon, alt)
-        self._home_yaw_rad = math.radians(hdg)
-        defaults = dict(PX4_DEFAULTS if self.dialect.is_px4 else ARDUPILOT_DEFAULTS)
+        self.home_yaw_rad = math.radians(hdg)
+        self.sysid = config.sysid
+        self.traffic = config.traffic
+        defaults = dict(ap_class.DEFAULT_PARAMS)
         defaults.update(extra_defaults(self.dialect.name))  # takeoff/land/stick profiles (sim/autopilot/flight_profiles.py)
-        sys_param = "MAV_SYS_ID" if self.dialect.is_px4 else "SYSID_THISMAV"
-        defaults[sys_param] = (config.sysid, defaults[sys_param][1])
+        defaults[ap_class.SYSID_PARAM] = (config.sysid, defaults[ap_class.SYSID_PARAM][1])
         self.params = ParamStore(defaults, self.dialect.params_bytewise, config.params)
         self.faults = Faults(loss=config.loss, latency_ms=config.latency_ms, reject_arm=config.reject_arm,
                              gps_glitch_at_s=config.gps_glitch_at_s, rng=np.random.default_rng(config.seed))
@@ -95,81 +99,48 @@ class MockVehicle:
             self.faults.add_outage(*config.outage)
         self.counters: dict[str, int] = {k: 0 for k in COUNTERS}
         self._errors = ErrorTrap(config.strict, self.counters)
-        self._link = Link(config, self.faults, self.counters, self._errors, sim_time=lambda: self._sim_time_s,
-                          on_message=lambda msg, src: handlers.handle(self, msg, src), after_batch=self._after_batch)
+        self.link = Link(config, self.faults, self.counters, self._errors, sim_time=lambda: self._time_s,
+                         on_message=lambda msg, src: self.autopilot.messages.handle(msg, src),
+                         after_batch=self.state_changed)
+        self._time_s = 0.0
+        self._log: TruthLog | None = None
 
-        # fences and missions
+        # the world: fences, unmapped obstacles (collision truth, the proximity sensor), traffic truth
         self.fence = FenceMonitor()
-        self.missions = MissionServer(self._mav, self._send_msg, allow_float_requests=not self.dialect.is_px4,
-                                      on_commit=self._on_mission_commit, on_no_space=self._on_no_space,
-                                      capacity={MAV_MISSION_TYPE_FENCE: self.fence_capacity})
-        if config.fences_path is not None:
-            zones = load_fence_file(config.fences_path, self.origin)
-            self._install_fence(zones, update_list=True)
-        # unmapped obstacles: collision truth and the proximity sensor (sim/world/obstacles.py, sim/world/proximity.py)
         self.obstacles = field_for(config.unmapped, config.obstacles_path, self.origin)
         self.collisions = CollisionMonitor(self.obstacles)
         self.proximity = ProximitySensor(self.obstacles, config.sensor_range_m, config.sensor_sectors,
                                          config.sensor_noise_m, config.sensor_dropout, config.sensor_outage,
                                          config.seed)
-
-        # simulation state (single writer: the simulation loop and the message handlers, one thread)
-        self._limits = dyn.Limits()
-        self._limits_key: tuple[float, ...] | None = None
-        # realism (issue 10): tracking error + EKF noise, ArduCopter profiles, PX4 failsafe and extras
-        self._tracker = Tracker(profile_for(self.dialect.name, config.ideal),
-                                np.random.default_rng([config.seed, 1]), PHYSICS_DT_S)
-        self._shaper = Shaper(self.dialect.name, self.params, self._tracker)
-        self._px4_fs = Px4Failsafe(set_mode=lambda m, r: modes.set_mode(self, m, reason=r),
-                                   disarm=self._disarm_quietly,
-                                   notify=lambda report: telemetry.statustext(self, "Failsafe activated",
-                                                                                 M.MAV_SEVERITY_CRITICAL, report))
-        self._px4_extras = Px4Extras()
-        self._unsupported_ids = ((frozenset() if self.dialect.streams_fence_status
-                                  else frozenset({M.MAVLINK_MSG_ID_FENCE_STATUS}))
-                                 | (frozenset() if config.sensors else frozenset(SENSOR_IDS))
-                                 # ArduPilot has no OBSTACLE_DISTANCE stream (no ap_message for 330):
-                                 # its proximity sectors go out as DISTANCE_SENSOR only
-                                 | (frozenset() if self.dialect.is_px4 else frozenset({M.MAVLINK_MSG_ID_OBSTACLE_DISTANCE}))
-                                 | (frozenset() if config.traffic is not None else frozenset(TRAFFIC_IDS)))
-        self._pm = dyn.PointMass(yaw_rad=self._home_yaw_rad)
-        self._sim_time_s = 0.0
-        self._armed = False
-        self._armed_at_s: float | None = None
-        self._mode = self.dialect.boot_mode
-        self._hold_point = (0.0, 0.0, 0.0)
-        self._target: Target | None = None          # guided/offboard target (active in GUIDED behaviour)
-        self._offboard_sp: Target | None = None      # PX4: last offboard setpoint (proof of life)
-        self._last_setpoint_s = -1e9
-        self._takeoff_alt_m: float | None = None     # active takeoff (relative altitude)
-        self._ap_flying = False                      # ArduPilot: took off since arming
-        self._flew_since_arm = False
-        self._ground_since_s: float | None = None
-        self._rtl_phase = 0
-        self._rtl_alt_m = 15.0
-        self._mission_idx = 0
-        self._mission_wait_until_s: float | None = None
-        self._speed_override_mps: float | None = None
-        self._battery_pct = 100.0
-        self._battery_low = False
-        self._gcs_last_hb_s: float | None = None
-        self._gcs_failsafe = False
-        self._absurd_target_reported = False
-        self._param_refusals_reported: set[str] = set()
-        self._snapshot = simloop.make_snapshot(self)
-        self._track: deque[tuple[float, float, float, float]] = deque(maxlen=config.track_max_samples)
-        self._next_log_s = 0.0
-        self._streams = StreamSchedule(self.dialect.name, self._unsupported_ids, config.sensor_rate_hz,
-                                       config.traffic_rate_hz)
         self._traffic_truth = (None if config.traffic is None else
                                TrafficTruth(config.traffic, self.origin.lat_deg, self.origin.lon_deg, self.origin.alt_m))
+
+        # the body and the autopilot
+        self.body_model = Body(self.dialect.name, config.ideal, config.seed, PHYSICS_DT_S, self.home_yaw_rad)
+        self.unsupported_ids = (ap_class.UNSUPPORTED_IDS
+                                | (frozenset() if config.sensors else frozenset(SENSOR_IDS))
+                                | (frozenset() if config.traffic is not None else frozenset(TRAFFIC_IDS)))
+        self.streams = StreamSchedule(self.dialect.name, self.unsupported_ids, config.sensor_rate_hz,
+                                      config.traffic_rate_hz)
+        self.missions = MissionServer(self.link.mav, self.send, allow_float_requests=ap_class.ALLOWS_FLOAT_MISSION_REQUESTS,
+                                      on_commit=self._on_mission_commit,
+                                      on_no_space=self._on_no_space,
+                                      capacity={MAV_MISSION_TYPE_FENCE: self.fence_capacity})
+        self.autopilot: Autopilot = ap_class(self, self.params, self.missions, self.fence, self.streams,
+                                             self.body_model.tracker, self.body_model.battery, self.origin, self.faults)
+        if config.fences_path is not None:
+            self._install_fence(load_fence_file(config.fences_path, self.origin), update_list=True)
+
+        # truth: snapshot, in-memory track, truth log
+        self._snapshot = self._make_snapshot()
+        self._track: deque[tuple[float, float, float, float]] = deque(maxlen=config.track_max_samples)
+        self._next_log_s = 0.0
 
         # I/O
         self._loop: asyncio.AbstractEventLoop | None = None
         self._loop_thread: int | None = None
         self._task: asyncio.Task | None = None
         self._t0_wall = 0.0
-        self._log: TruthLog | None = None
         self._closed = False
 
     # ---------------------------------------------------------------------------------------
@@ -188,13 +159,13 @@ class MockVehicle:
                              "zones": len(self.fence.zones), "unmapped": [list(o.polygon.exterior.coords)
                                                                           for o in self.obstacles.obstacles]})
         try:
-            await self._link.open(loop)
+            await self.link.open(loop)
         except OSError:
             if self._log is not None:
                 self._log.close()
             raise
         self._t0_wall = loop.time()
-        self._task = loop.create_task(simloop.run(self), name=f"sim-vehicle-{self.config.sysid}")
+        self._task = loop.create_task(self.run(), name=f"sim-vehicle-{self.config.sysid}")
         log.info("mock %s vehicle sysid %d listening on %s:%d, out %s", self.dialect.name, self.config.sysid,
                  *self.listen_address, self.config.out_targets or "none")
         return self
@@ -208,15 +179,15 @@ class MockVehicle:
         if self._closed:
             return
         self._closed = True
-        self._link.closed = True
+        self.link.closed = True
         if self._task is not None:
             self._task.cancel()
             with contextlib.suppress(asyncio.CancelledError):
                 await self._task
             self._task = None
-        self._link.close()
+        self.link.close()
         if self._log is not None:
-            self._log.write({"event": "stop", "t_s": self._sim_time_s, "breach_count": self.fence.breach_count,
+            self._log.write({"event": "stop", "t_s": self._time_s, "breach_count": self.fence.breach_count,
                              "collision_count": self.collisions.collision_count})
             self._log.close()
         self._errors.raise_if_failed()
@@ -230,7 +201,7 @@ class MockVehicle:
 
     @property
     def listen_address(self) -> Address:
-        return self._link.listen_address
+        return self.link.listen_address
 
     @property
     def state(self) -> VehicleState:
@@ -266,12 +237,12 @@ class MockVehicle:
     @property
     def peers(self) -> list[Address]:
         """Addresses answered besides the --out targets (senders of valid MAVLink, capped)."""
-        return list(self._link.peers)
+        return list(self.link.peers)
 
     @property
     def signing(self) -> SigningGuard | None:
         """The signature checker (counts, streams), None without a signing key."""
-        return self._link.signer
+        return self.link.signer
 
     @property
     def failed(self) -> bool:
@@ -301,17 +272,17 @@ class MockVehicle:
 
     def start_outage(self, duration_s: float) -> None:
         """Cut the link (both ways) for `duration_s` simulated seconds from now."""
-        self._call_in_loop(lambda: self.faults.add_outage(self._sim_time_s, duration_s))
+        self._call_in_loop(lambda: self.faults.add_outage(self._time_s, duration_s))
 
     def start_gps_glitch(self) -> None:
         """Start a GPS glitch now (simulated time), as `--gps-glitch T` does at T (sim/faults.py)."""
-        self._call_in_loop(lambda: self.faults.start_gps_glitch(self._sim_time_s))
+        self._call_in_loop(lambda: self.faults.start_gps_glitch(self._time_s))
 
     def pilot_set_mode(self, mode: str) -> None:
         """What an RC mode switch does: change mode without any MAVLink command."""
         if mode not in self.dialect.modes():
             raise ValueError(f"unknown {self.dialect.name} mode {mode!r}")
-        self._call_in_loop(lambda: modes.set_mode(self, mode, reason="pilot"))
+        self._call_in_loop(lambda: self.autopilot.set_mode(mode, reason="pilot"))
 
     def set_param(self, name: str, value: float) -> None:
         self._call_in_loop(lambda: self.params.set(name, value))
@@ -322,8 +293,8 @@ class MockVehicle:
             raise ValueError(f"remaining_pct must be in [0, 100], got {remaining_pct}")
 
         def apply() -> None:
-            self._battery_pct = float(remaining_pct)
-            self._battery_low = False
+            self.body_model.battery.set(remaining_pct)
+            self.autopilot.reset_battery_failsafe()
         self._call_in_loop(apply)
 
     async def wait_until(self, predicate: Callable[[VehicleState], bool], timeout_s: float = 30.0) -> VehicleState:
@@ -355,30 +326,163 @@ class MockVehicle:
             self._loop.call_soon_threadsafe(fn)
 
     # ---------------------------------------------------------------------------------------
-    # glue shared by the rooms
+    # the fixed-step loop (errors here are the vehicle's own: sim/strict.py)
+
+    async def run(self) -> None:
+        """The vehicle's background task: fixed physics steps catching up with wall time x speedup."""
+        assert self._loop is not None
+        loop = self._loop
+        speedup = self.config.speedup
+        # At most MAX_CATCHUP_S of simulated time per tick: after the host stalls, incoming
+        # datagrams (setpoints) are read between ticks instead of the vehicle living through a
+        # second of silence at once and declaring an offboard loss. When it cannot keep up,
+        # simulated time slows down, as lockstep SITL does.
+        max_steps = max(1, int(round(MAX_CATCHUP_S / PHYSICS_DT_S)))
+        tick_s = max(TICK_WALL_S, min(4 * TICK_WALL_S, PHYSICS_DT_S / speedup))  # ~one physics step per tick
+        while not self._errors.failed:  # strict: the first error of the vehicle's own code stops it
+            await asyncio.sleep(tick_s)
+            target_s = (loop.time() - self._t0_wall) * speedup
+            steps = 0
+            try:
+                while self._time_s + PHYSICS_DT_S <= target_s + 1e-9 and steps < max_steps:
+                    self.step_physics()
+                    steps += 1
+            except Exception as exc:
+                self._errors.record("simulation step failed", exc, "sim_errors")
+                if self._errors.failed:
+                    return
+                self._time_s = round(self._time_s + PHYSICS_DT_S, 9)
+            if steps == max_steps:  # behind: slow simulated time down rather than jump
+                self._t0_wall = loop.time() - self._time_s / speedup
+            try:
+                self.periodic()
+            except Exception as exc:
+                self._errors.record("periodic work failed", exc)
+
+    def step_physics(self) -> None:
+        """One PHYSICS_DT_S step: the autopilot's command, the body, then fence, collisions, battery, truth."""
+        ap = self.autopilot
+        t = self._time_s
+        cmd, limits = ap.update(t)  # failsafes, guidance, shaped as the real autopilot flies it
+        was_on_ground = self.body_model.state.on_ground
+        pm = self.body_model.step(cmd, limits)
+        self._time_s = t = round(t + PHYSICS_DT_S, 9)
+        if not pm.on_ground and ap.armed and not ap.flew_since_arm and self.config.traffic is not None:
+            self.config.traffic.clock.took_off(t)  # lift-off: a "takeoff" traffic clock starts now
+        ap.after_step(t, was_on_ground)
+        for b in self.fence.update(t, pm.north_m, pm.east_m):
+            ap.on_breach(b)
+        for c in self.collisions.update(t, pm.north_m, pm.east_m):
+            log.warning("collision with %s at %.1f s (%.2f, %.2f)", c.obstacle, t, c.north_m, c.east_m)
+            self.log_event({"event": "collision", "t_s": round(t, 3), "north_m": c.north_m, "east_m": c.east_m,
+                            "down_m": pm.down_m, "obstacle": c.obstacle,
+                            "collision_count": self.collisions.collision_count})
+        self.body_model.drain(ap.armed)
+        if t + 1e-9 >= self._next_log_s:
+            self._next_log_s += 1.0 / LOG_RATE_HZ
+            self._snapshot = s = self._make_snapshot()
+            self._track.append((t, pm.north_m, pm.east_m, pm.down_m))
+            self.log_event({"t_s": round(t, 3), "north_m": s.north_m, "east_m": s.east_m, "down_m": s.down_m,
+                            "vn": s.vn, "ve": s.ve, "vd": s.vd, "lat_deg": s.lat_deg, "lon_deg": s.lon_deg,
+                            "alt_m": s.alt_m, "armed": s.armed, "mode": s.mode, "landed": s.landed,
+                            "breach_count": s.breach_count, "in_breach": s.in_breach, "yaw_deg": s.yaw_deg,
+                            "collision_count": s.collision_count, "in_collision": s.in_collision})
+
+    def periodic(self) -> None:
+        """Once per tick: snapshot, peers and signing upkeep, mission timeouts, GPS glitch texts, streams."""
+        self._snapshot = self._make_snapshot()
+        now_wall = time.monotonic()
+        self.link.tick(now_wall)
+        self.missions.tick(now_wall)
+        t = self._time_s
+        edge = self.faults.glitch_edge(t)
+        if edge is not None:  # the autopilot's texts (ArduCopter events.cpp; PX4's estimator check)
+            self.autopilot.on_gps_glitch_edge(edge)
+            self.log_event({"event": "gps_glitch", "t_s": t, "state": edge})
+        scan_msgs: list = []  # one proximity scan's OBSTACLE_DISTANCE + DISTANCE_SENSORs: one datagram
+        for mid in self.streams.due(t, now_wall):
+            if mid in SENSOR_IDS:
+                scan_msgs += telemetry.messages_for(self, mid)
+            else:
+                telemetry.send_message_id(self, mid)
+        if scan_msgs:
+            self.link.send_many(scan_msgs)
+        for mid in self.autopilot.extras_due(t):  # PX4's ids 8, 380, 411, 436 (sim/autopilot/events.py)
+            self.send(telemetry.px4_extra(self, mid))
+
+    def _make_snapshot(self) -> VehicleState:
+        """The true state now (local NED relative to home, and geodetic)."""
+        pm = self.body_model.state
+        lat, lon, alt = pymap3d.ned2geodetic(pm.north_m, pm.east_m, pm.down_m,
+                                             self.origin.lat_deg, self.origin.lon_deg, self.origin.alt_m)
+        ap = self.autopilot
+        return VehicleState(
+            time_s=self._time_s, north_m=pm.north_m, east_m=pm.east_m, down_m=pm.down_m,
+            vn=pm.vn_mps, ve=pm.ve_mps, vd=pm.vd_mps, lat_deg=float(lat), lon_deg=float(lon), alt_m=float(alt),
+            rel_alt_m=-pm.down_m, yaw_deg=math.degrees(pm.yaw_rad) % 360.0, armed=ap.armed, mode=ap.mode,
+            landed=pm.on_ground, landed_state=ap.landed_state(), breach_count=self.fence.breach_count,
+            in_breach=self.fence.breached, collision_count=self.collisions.collision_count,
+            in_collision=self.collisions.in_collision)
+
+    # ---------------------------------------------------------------------------------------
+    # what the autopilot and telemetry see of the vehicle (sim/autopilot/host.py, sim/telemetry.py)
 
     @property
-    def _mav(self) -> Any:
+    def mav(self) -> Any:
         """The encoder (sequence numbers, outgoing signing)."""
-        return self._link.mav
+        return self.link.mav
 
     @property
-    def _transport(self) -> asyncio.DatagramTransport | None:
-        return self._link.transport
+    def time_s(self) -> float:
+        return self._time_s
 
-    def _send_msg(self, msg: Any, only: Callable[[Address], bool] | None = None) -> None:
-        self._link.send(msg, only)
+    @property
+    def body(self) -> PointMass:
+        return self.body_model.state
 
-    def _disarm_quietly(self, reason: str) -> None:
-        modes.disarm(self, reason)
+    @property
+    def battery(self) -> Battery:
+        return self.body_model.battery
 
-    def _after_batch(self) -> None:
-        self._snapshot = simloop.make_snapshot(self)
+    @property
+    def ekf_ned_m(self) -> tuple[float, float, float]:
+        return self.body_model.tracker.ekf_ned_m
 
-    def _state_changed(self) -> None:
-        """Arm/disarm/mode change: refresh the snapshot. Clients see it in the next 1 Hz HEARTBEAT, as on
-        ArduCopter and PX4 (neither pushes an extra HEARTBEAT on a change)."""
-        self._snapshot = simloop.make_snapshot(self)
+    def autopilot_status(self) -> AutopilotStatus:
+        return self.autopilot.status()
+
+    def sample_traffic(self) -> None:
+        self._update_traffic_truth()
+
+    def send(self, msg: Any, only: Callable[[Address], bool] | None = None) -> None:
+        self.link.send(msg, only)
+
+    def send_many(self, msgs: list[Any]) -> None:
+        self.link.send_many(msgs)
+
+    def is_gcs(self, addr: Address) -> bool:
+        return self.link.gcs_peers.is_gcs(addr)
+
+    def knows(self, mid: int) -> bool:
+        return mid in telemetry.GENERATORS
+
+    def can_send(self, mid: int) -> bool:
+        return mid in telemetry.GENERATORS and mid not in self.unsupported_ids
+
+    def send_message_id(self, mid: int) -> None:
+        telemetry.send_message_id(self, mid)
+
+    def log_event(self, record: dict[str, Any]) -> None:
+        if self._log is not None:
+            self._log.write(record)
+
+    def state_changed(self) -> None:
+        """Arm/disarm/mode change, a command, a datagram's messages: refresh the snapshot. Clients see a
+        mode in the next 1 Hz HEARTBEAT, as on ArduCopter and PX4 (neither pushes an extra HEARTBEAT)."""
+        self._snapshot = self._make_snapshot()
+
+    def record_error(self, what: str, exc: BaseException) -> None:
+        self._errors.record(what, exc)
 
     def _install_fence(self, zones: list[Zone], update_list: bool) -> None:
         self.fence.set_zones(zones)
@@ -395,29 +499,25 @@ class MockVehicle:
             try:
                 zones = zones_from_rows(rows, self.origin.to_ne)
             except FenceError as exc:
-                telemetry.statustext(self, f"Fence upload rejected: {exc}"[:50], M.MAV_SEVERITY_WARNING)
+                self.autopilot.report(f"Fence upload rejected: {exc}"[:50], M.MAV_SEVERITY_WARNING)
                 return MAV_MISSION_INVALID
             need = storage_bytes(zones, sum(it.command == CMD_RETURN_POINT for it in items))
             if self.dialect.fence_storage and need > self.config.fence_storage_b:
                 # AC_PolyFence_loader::write_fence, after validation; the stored fence stays as it was
                 log.info("fence upload refused: %d B over %d B of storage", need, self.config.fence_storage_b)
-                if self._log is not None:
-                    self._log.write({"event": "upload_over_storage", "t_s": self._sim_time_s, "bytes": need,
-                                     "storage_b": self.config.fence_storage_b})
-                telemetry.statustext(self, "Fence exceeds storage size", M.MAV_SEVERITY_WARNING)
+                self.log_event({"event": "upload_over_storage", "t_s": self._time_s, "bytes": need,
+                                "storage_b": self.config.fence_storage_b})
+                self.autopilot.report("Fence exceeds storage size", M.MAV_SEVERITY_WARNING)
                 return MAV_MISSION_ERROR
             self._install_fence(zones, update_list=False)
             log.info("fence uploaded: %d zones", len(zones))
-            if self._log is not None:
-                self._log.write({"event": "fence", "t_s": self._sim_time_s, "zones": len(zones)})
+            self.log_event({"event": "fence", "t_s": self._time_s, "zones": len(zones)})
         elif mission_type == MAV_MISSION_TYPE_MISSION:
-            self._mission_idx = 0
+            self.autopilot.navigator.restart()
         return MAV_MISSION_ACCEPTED
 
     def _on_no_space(self, mission_type: int, count: int, capacity: int) -> None:
         """An upload larger than the vehicle holds: ArduPilot says so (MissionItemProtocol.cpp), PX4 does not."""
-        if self._log is not None:
-            self._log.write({"event": "upload_no_space", "t_s": self._sim_time_s, "mission_type": mission_type,
-                             "count": count, "capacity": capacity})
-        if not self.dialect.is_px4:
-            telemetry.statustext(self, f"Only {capacity} items are supported", M.MAV_SEVERITY_WARNING)
+        self.log_event({"event": "upload_no_space", "t_s": self._time_s, "mission_type": mission_type,
+                        "count": count, "capacity": capacity})
+        self.autopilot.on_no_space(mission_type, count, capacity)

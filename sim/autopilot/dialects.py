@@ -78,6 +78,8 @@ class Dialect:
     fence_storage: bool = True     # bytes of fence storage are checked at commit too (ArduPilot; PX4 counts items)
     streams_fence_status: bool = True   # PX4 does not send FENCE_STATUS at all
     invalid_mode_result: int = MAV_RESULT_FAILED  # answer to an unknown mode number
+    reports_proximity_health: bool = True   # SYS_STATUS's proximity bit (ArduCopter's GCS_Mavlink)
+    sw_version: int = (4 << 24) | (5 << 16) | (0 << 8) | 255   # AUTOPILOT_VERSION flight_sw_version
 
     @property
     def is_px4(self) -> bool:
@@ -140,7 +142,8 @@ PX4 = Dialect(
     name="px4", autopilot=MAV_AUTOPILOT_PX4, boot_mode="AUTO.LOITER", hold_mode="AUTO.LOITER",
     guided_mode="OFFBOARD", land_mode="AUTO.LAND", rtl_mode="AUTO.RTL", mission_mode="AUTO.MISSION",
     default_out_port=14540, params_bytewise=True, armable=PX4_ARMABLE, fence_capacity=64, fence_storage=False,
-    streams_fence_status=False, invalid_mode_result=MAV_RESULT_DENIED,
+    streams_fence_status=False, invalid_mode_result=MAV_RESULT_DENIED, reports_proximity_health=False,
+    sw_version=(1 << 24) | (15 << 16) | 255,
 )
 
 

@@ -26,7 +26,7 @@ async def _pace(dialect: str, cfg: CruiseConfig, params: dict | None = None):
                 pace = await set_pace(veh, cfg, time_scale=10.0)
             finally:
                 veh.close()
-        return pace, v._speed_override_mps
+        return pace, v.autopilot.speed_override_mps
 
 
 @pytest.mark.parametrize("dialect,params,limit,accel", [

@@ -61,18 +61,16 @@ class _Driver:
     def __init__(self, cfg: VehicleConfig):
         self.vehicle = MockVehicle(cfg)
         self.transport = CaptureTransport()
-        self.vehicle._link.transport = self.transport  # type: ignore[assignment]
+        self.vehicle.link.transport = self.transport  # type: ignore[assignment]
 
     def deliver(self, data: bytes, addr: tuple[str, int]) -> None:
-        self.vehicle._link.on_datagram(data, addr)
+        self.vehicle.link.on_datagram(data, addr)
 
     def step(self) -> None:
-        from sim import simloop
-        simloop.physics_step(self.vehicle)
+        self.vehicle.step_physics()
 
     def periodic(self) -> None:
-        from sim import simloop
-        simloop.periodic(self.vehicle)
+        self.vehicle.periodic()
 
 
 @contextmanager

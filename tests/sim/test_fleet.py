@@ -137,7 +137,7 @@ def test_three_vehicles_bind_distinct_ports_and_answer_with_their_sysids(tmp_pat
     assert np.allclose(tr[3][:, 1:], [0.0, 20.0], atol=0.05)  # vehicle 3 sat 20 m east of the origin
     assert fleet.breaches == {1: 0, 2: 0, 3: 0} and fleet.collisions == {1: 0, 2: 0, 3: 0}
     assert fleet.min_traffic_m == {1: math.inf, 2: math.inf, 3: math.inf}
-    assert all(v._transport is None or v._transport.is_closing() for v in fleet.vehicles)
+    assert all(v.link.transport is None or v.link.transport.is_closing() for v in fleet.vehicles)
     recs = read_log(tmp_path / "fleet.jsonl")
     first, last = recs[0], recs[-1]
     assert first["event"] == "fleet_start" and first["separation_m"] == 5.0

@@ -484,7 +484,7 @@ def test_px4_does_not_stream_fence_status_and_reports_breach_by_event(threaded_v
             got += _collect(c, ["UNKNOWN_410", "FENCE_STATUS"], 2.0)
     (spec,) = events_for_statustext("Geofence violation: approaching or outside geofence")
     assert spec.id == 0x01022EAB  # check_gf_violation_custom_gf, as PX4 main sent it
-    assert spec.id in _event_ids(got), (v._px4_extras.sent, [m.get_type() for m in got])
+    assert spec.id in _event_ids(got), (v.autopilot.events.sent, [m.get_type() for m in got])
     assert not any(m.get_type() == "FENCE_STATUS" for m in got)
 
 

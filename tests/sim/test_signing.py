@@ -134,7 +134,7 @@ def test_replay_after_restart_is_rejected_with_a_state_file(tmp_path):
             ack = _send_until_ack(s, port, [recorded] + [_set_mode_frame(genuine, 4) for _ in range(6)],
                                   M.MAV_CMD_DO_SET_MODE)
             assert ack is not None and ack.result == 0
-            sent_before = v._mav.signing.timestamp
+            sent_before = v.link.mav.signing.timestamp
         saved = json.loads(state.read_text())
         assert saved["version"] == 1 and KEY.hex() not in state.read_text()  # the key itself is never stored
         with MockVehicle(VehicleConfig(**cfg)).run_in_thread() as v2:
@@ -147,7 +147,7 @@ def test_replay_after_restart_is_rejected_with_a_state_file(tmp_path):
             # the genuine sender carries on
             ack = _send_until_ack(s, port, (_set_mode_frame(genuine, 4) for _ in range(8)), M.MAV_CMD_DO_SET_MODE)
             assert ack is not None and ack.result == 0
-            assert v2._mav.signing.timestamp > sent_before  # its own timestamps keep increasing too
+            assert v2.link.mav.signing.timestamp > sent_before  # its own timestamps keep increasing too
 
 
 def test_corrupt_state_file_is_a_one_line_error(tmp_path, capsys):

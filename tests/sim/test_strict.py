@@ -12,7 +12,8 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sim import MockVehicle, SimulationError, VehicleConfig, free_udp_port
-from sim import commands, guidance, handlers
+from sim.autopilot import commands, messages as handlers
+from sim.autopilot.base import Autopilot
 from sim.cli import build_parser, config_from_args, main
 
 M = mavlink
@@ -91,7 +92,7 @@ def test_a_broken_handler_fails_the_run_loudly(monkeypatch):
 
 
 async def test_a_broken_physics_step_fails_the_run_loudly(monkeypatch):
-    monkeypatch.setattr(guidance, "controller", _boom)
+    monkeypatch.setattr(Autopilot, "controller", _boom)
     with pytest.raises(SimulationError, match="simulation step failed"):  # raised again by __aexit__
         async with MockVehicle(VehicleConfig(listen=("127.0.0.1", 0), speedup=10.0)) as v:
             with pytest.raises(SimulationError) as info:
