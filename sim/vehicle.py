@@ -36,8 +36,8 @@ from .autopilot.base import Autopilot
 from .autopilot.dialects import Dialect, get_dialect
 from .autopilot.flight_profiles import extra_defaults
 from .autopilot.host import AutopilotStatus
-from .autopilot.missions import (MAV_MISSION_ACCEPTED, MAV_MISSION_ERROR, MAV_MISSION_INVALID, MAV_MISSION_TYPE_FENCE,
-                                 MAV_MISSION_TYPE_MISSION, MissionItem, MissionServer)
+from .autopilot.geofence import FenceStore
+from .autopilot.missions import MAV_MISSION_TYPE_FENCE, MissionServer
 from .autopilot.params import ParamStore
 from .autopilot.px4 import PX4
 from .config import DEFAULT_HOME, TRACK_MAX_SAMPLES, Address, VehicleConfig
@@ -53,8 +53,7 @@ from .state import VehicleState
 from .strict import ErrorTrap, SimulationError
 from .thread_runner import ThreadRunner
 from .world.collisions import CollisionMonitor
-from .world.fences import (CMD_RETURN_POINT, FENCE_COMMANDS, FenceError, FenceMonitor, Origin, Zone, load_fence_file,
-                           rows_from_zones, storage_bytes, zones_from_rows)
+from .world.fences import FenceMonitor, Origin, load_fence_file
 from .world.obstacles import field_for
 from .world.proximity import ProximitySensor
 from .world.traffic import TrafficTruth
@@ -123,13 +122,14 @@ class MockVehicle:
         self.streams = StreamSchedule(self.dialect.name, self.unsupported_ids, config.sensor_rate_hz,
                                       config.traffic_rate_hz)
         self.missions = MissionServer(self.link.mav, self.send, allow_float_requests=ap_class.ALLOWS_FLOAT_MISSION_REQUESTS,
-                                      on_commit=self._on_mission_commit,
-                                      on_no_space=self._on_no_space,
+                                      on_commit=lambda t, items: self.fence_store.on_commit(t, items),
+                                      on_no_space=lambda t, n, cap: self.fence_store.on_no_space(t, n, cap),
                                       capacity={MAV_MISSION_TYPE_FENCE: self.fence_capacity})
         self.autopilot: Autopilot = ap_class(self, self.params, self.missions, self.fence, self.streams,
                                              self.body_model.tracker, self.body_model.battery, self.origin, self.faults)
+        self.fence_store = FenceStore(self, self.autopilot, self.missions, self.fence, self.origin)
         if config.fences_path is not None:
-            self._install_fence(load_fence_file(config.fences_path, self.origin), update_list=True)
+            self.fence_store.install(load_fence_file(config.fences_path, self.origin), update_list=True)
 
         # truth: snapshot, in-memory track, truth log
         self._snapshot = self._make_snapshot()
@@ -483,41 +483,3 @@ class MockVehicle:
 
     def record_error(self, what: str, exc: BaseException) -> None:
         self._errors.record(what, exc)
-
-    def _install_fence(self, zones: list[Zone], update_list: bool) -> None:
-        self.fence.set_zones(zones)
-        if update_list:
-            items = []
-            for i, (cmd, p1, lat, lon) in enumerate(rows_from_zones(zones, self.origin)):
-                items.append(MissionItem(i, M.MAV_FRAME_GLOBAL, cmd, 0, 0, p1, 0.0, 0.0, 0.0,
-                                         int(round(lat * 1e7)), int(round(lon * 1e7)), 0.0, MAV_MISSION_TYPE_FENCE))
-            self.missions.set_list(MAV_MISSION_TYPE_FENCE, items)
-
-    def _on_mission_commit(self, mission_type: int, items: list[MissionItem]) -> int:
-        if mission_type == MAV_MISSION_TYPE_FENCE:
-            rows = [(it.command, it.param1, it.lat_deg, it.lon_deg) for it in items if it.command in FENCE_COMMANDS]
-            try:
-                zones = zones_from_rows(rows, self.origin.to_ne)
-            except FenceError as exc:
-                self.autopilot.report(f"Fence upload rejected: {exc}"[:50], M.MAV_SEVERITY_WARNING)
-                return MAV_MISSION_INVALID
-            need = storage_bytes(zones, sum(it.command == CMD_RETURN_POINT for it in items))
-            if self.dialect.fence_storage and need > self.config.fence_storage_b:
-                # AC_PolyFence_loader::write_fence, after validation; the stored fence stays as it was
-                log.info("fence upload refused: %d B over %d B of storage", need, self.config.fence_storage_b)
-                self.log_event({"event": "upload_over_storage", "t_s": self._time_s, "bytes": need,
-                                "storage_b": self.config.fence_storage_b})
-                self.autopilot.report("Fence exceeds storage size", M.MAV_SEVERITY_WARNING)
-                return MAV_MISSION_ERROR
-            self._install_fence(zones, update_list=False)
-            log.info("fence uploaded: %d zones", len(zones))
-            self.log_event({"event": "fence", "t_s": self._time_s, "zones": len(zones)})
-        elif mission_type == MAV_MISSION_TYPE_MISSION:
-            self.autopilot.navigator.restart()
-        return MAV_MISSION_ACCEPTED
-
-    def _on_no_space(self, mission_type: int, count: int, capacity: int) -> None:
-        """An upload larger than the vehicle holds: ArduPilot says so (MissionItemProtocol.cpp), PX4 does not."""
-        self.log_event({"event": "upload_no_space", "t_s": self._time_s, "mission_type": mission_type,
-                        "count": count, "capacity": capacity})
-        self.autopilot.on_no_space(mission_type, count, capacity)

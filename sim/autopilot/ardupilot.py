@@ -144,38 +144,38 @@ class ArduCopter(Autopilot):
             return 0
         return int(self.params.get("FENCE_ACTION", 0))
 
-    def _fence_breach_action(self, action: int) -> None:
+    def fence_breach_action(self, action: int) -> None:
         mode = {1: "RTL", 2: "LAND", 3: "RTL", 4: "BRAKE", 5: "RTL", 6: "BRAKE"}.get(action)
         if mode is not None:
             self.set_mode(mode, reason="fence breach")
 
-    def _gcs_loss_params(self) -> tuple[int, float]:
+    def gcs_loss_params(self) -> tuple[int, float]:
         return int(self.params.get("FS_GCS_ENABLE", 0)), self.params.get("FS_GCS_TIMEOUT", 5.0)
 
-    def _report_gcs_failsafe(self) -> None:
+    def report_gcs_failsafe(self) -> None:
         self.report("GCS Failsafe", M.MAV_SEVERITY_CRITICAL)
 
-    def _gcs_loss_action(self, action: int) -> None:
+    def gcs_loss_action(self, action: int) -> None:
         mode = {1: "RTL", 2: "RTL", 3: "RTL", 4: "RTL", 5: "LAND", 6: "RTL", 7: "BRAKE"}.get(action)
         if mode is not None:
             self.set_mode(mode, reason="GCS failsafe")
 
-    def _report_gcs_regained(self) -> None:
+    def report_gcs_regained(self) -> None:
         self.report("GCS Failsafe Cleared", M.MAV_SEVERITY_INFO)
 
-    def _is_gcs_heartbeat(self, msg: Any, src: tuple[int, int]) -> bool:
+    def is_gcs_heartbeat(self, msg: Any, src: tuple[int, int]) -> bool:
         return src[0] == int(self.params.get("SYSID_MYGCS", 255))
 
-    def _battery_is_low(self) -> bool:
+    def battery_is_low(self) -> bool:
         return self.battery.voltage_mv() / 1000.0 <= self.params.get("BATT_LOW_VOLT", 10.5)
 
-    def _report_battery_low(self) -> None:
+    def report_battery_low(self) -> None:
         self.report("Battery 1 is low", M.MAV_SEVERITY_CRITICAL)
 
-    def _battery_action_param(self) -> int:
+    def battery_action_param(self) -> int:
         return int(self.params.get("BATT_FS_LOW_ACT", 0))
 
-    def _battery_action(self, action: int) -> None:
+    def battery_action(self, action: int) -> None:
         mode = {1: "LAND", 2: "RTL", 3: "RTL", 4: "RTL"}.get(action)
         if action == 5:
             self.disarm("battery failsafe terminate")

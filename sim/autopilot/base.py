@@ -16,7 +16,7 @@ from typing import Any, ClassVar
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from ..link.hardening import position_problem, velocity_problem
+from ..link.hardening import position_problem
 from ..link.streams import ON_REQUEST_ONLY, StreamSchedule
 from ..physics import point_mass as dyn
 from ..faults import Faults
@@ -25,6 +25,7 @@ from ..physics.tracking import Tracker
 from ..state import LANDED_IN_AIR, LANDED_LANDING, LANDED_ON_GROUND, LANDED_TAKEOFF, Target
 from ..world.fences import FenceMonitor, Origin
 from .commands import FollowUps
+from .failsafes import Failsafes
 from .dialects import GUIDED, HOLD, LAND, MISSION, RTL, TAKEOFF, Dialect
 from .flight_profiles import ShapeInputs, Shaper
 from .navigator import Navigator
@@ -32,7 +33,7 @@ from .missions import MAV_MISSION_TYPE_MISSION, MissionItem, MissionServer
 from .params import ParamStore
 from .host import AutopilotStatus, Host
 from .messages import MessageHandler
-from .setpoints import reposition_target
+from .setpoints import reposition_target, setpoint_target
 
 log = logging.getLogger(__name__)
 
@@ -82,13 +83,9 @@ class Autopilot:
         self._takeoff_alt_m: float | None = None     # active takeoff (relative altitude)
         self._flew_since_arm = False
         self._ground_since_s: float | None = None
-        self._rtl_phase = 0
-        self._rtl_alt_m = 15.0
         self.navigator = Navigator(self)
         self._speed_override_mps: float | None = None
-        self._battery_low = False
-        self._gcs_last_hb_s: float | None = None
-        self._gcs_failsafe = False
+        self.failsafe = Failsafes(self)
         self._absurd_target_reported = False
         self.messages = MessageHandler(self)
 
@@ -118,7 +115,7 @@ class Autopilot:
             mode=self._mode, behaviour=self.dialect.behaviour(self._mode),
             custom_mode=self.dialect.custom_mode(self._mode),
             intended_custom_mode=self.dialect.custom_mode(self.intended_mode()), armed=self._armed,
-            armed_at_s=self._armed_at_s, gcs_failsafe=self._gcs_failsafe, landed_state=self.landed_state(),
+            armed_at_s=self._armed_at_s, gcs_failsafe=self.failsafe.gcs_failsafe, landed_state=self.landed_state(),
             fence_action=self.fence_action(), target=self._target, hold_point=self._hold_point,
             takeoff_alt_m=self._takeoff_alt_m, mission_seq=min(self.navigator.index, max(len(items) - 1, 0)),
             mission_count=len(items), last_event_sequence=self.last_event_sequence())
@@ -136,7 +133,7 @@ class Autopilot:
         beh = self.dialect.behaviour(self._mode)
         if self._takeoff_alt_m is not None:
             return LANDED_TAKEOFF
-        if beh == LAND or (beh == RTL and self._rtl_phase == 3):
+        if beh == LAND or (beh == RTL and self.navigator.rtl_landing):
             return LANDED_LANDING
         return LANDED_IN_AIR
 
@@ -184,8 +181,7 @@ class Autopilot:
         if beh == GUIDED:
             self._target = self._guided_entry_target()
         if beh == RTL:
-            self._rtl_phase = 0
-            self._rtl_alt_m = max(-self.host.body.down_m, self._rtl_altitude_param_m())
+            self.navigator.start_rtl(max(-self.host.body.down_m, self._rtl_altitude_param_m()))
         if beh == MISSION and old != mode:
             self.navigator.entered()
         log.info("mode %s -> %s%s", old, mode, f" ({reason})" if reason else "")
@@ -262,7 +258,7 @@ class Autopilot:
         self._armed = False
         self._takeoff_alt_m = None
         self._target = None
-        self._gcs_failsafe = False
+        self.failsafe.clear_gcs()
         self.report(self._disarmed_text(reason), M.MAV_SEVERITY_INFO)
         self.host.log_event({"event": "disarmed", "t_s": self.host.time_s, "reason": reason})
         self.host.state_changed()
@@ -326,7 +322,7 @@ class Autopilot:
             hn, he, _ = self._hold_point
             return dyn.Land(hn, he)
         if beh == RTL:
-            return self.rtl_command()
+            return self.navigator.rtl_command()
         if beh == MISSION:
             return self.mission_command(t)
         grounded = self._guided_on_ground(pm)  # GUIDED / OFFBOARD
@@ -349,21 +345,6 @@ class Autopilot:
     def auto_yaw(self) -> float | None:
         """The heading a guided/offboard target that ignores yaw gets (None = keep the current one)."""
         return None
-
-    def rtl_command(self) -> dyn.Command:
-        pm = self.host.body
-        alt = self._rtl_alt_m
-        if self._rtl_phase == 0:  # climb
-            if -pm.down_m >= alt - 0.3 or pm.on_ground and not self._armed:
-                self._rtl_phase = 1
-            else:
-                return dyn.GoTo(self._hold_point[0], self._hold_point[1], -alt)
-        if self._rtl_phase == 1:  # return at altitude
-            if math.hypot(pm.north_m, pm.east_m) < 0.5:
-                self._rtl_phase = 3
-            else:
-                return dyn.GoTo(0.0, 0.0, -alt)
-        return dyn.Land(0.0, 0.0)
 
     # ---------------------------------------------------------------------------------------
     # AUTO missions (sim/autopilot/navigator.py flies them)
@@ -389,64 +370,24 @@ class Autopilot:
         raise NotImplementedError
 
     def failsafes(self, t: float) -> None:
-        """All failsafes for the physics step at simulated time t."""
-        self._dialect_failsafes(t)
-        self.battery_failsafe()
-        # GCS / companion link loss
-        if self._gcs_last_hb_s is None or not self._armed or self.host.body.on_ground:
-            return
-        action, timeout = self._gcs_loss_params()
-        if action == 0 or self._gcs_failsafe or t - self._gcs_last_hb_s <= timeout:
-            return
-        self._gcs_failsafe = True
-        self._report_gcs_failsafe()
-        self.host.log_event({"event": "gcs_failsafe", "t_s": t, "action": action})
-        self._gcs_loss_action(action)
-
-    def reset_battery_failsafe(self) -> None:
-        self._battery_low = False
-
-    def battery_failsafe(self) -> None:
-        if self._battery_low or not self._battery_is_low():
-            return
-        self._battery_low = True
-        self._report_battery_low()
-        self.host.log_event({"event": "battery_low", "t_s": self.host.time_s,
-                             "remaining_pct": self.battery.remaining_pct})
-        if not self._armed or self.host.body.on_ground:
-            return
-        self._battery_action(self._battery_action_param())
+        """All failsafes for the physics step at simulated time t (sim/autopilot/failsafes.py)."""
+        self.failsafe.step(t)
 
     def on_breach(self, b: Any) -> None:
-        log.info("fence breach #%d at t=%.2f s (%.1f, %.1f) %s", self.fence.breach_count, b.time_s, b.north_m,
-                 b.east_m, b.zone)
-        self.host.log_event({"event": "breach", "t_s": b.time_s, "north_m": b.north_m, "east_m": b.east_m,
-                             "zone": b.zone, "kind": b.kind, "breach_count": self.fence.breach_count})
-        self.report(self.FENCE_BREACH_TEXT, M.MAV_SEVERITY_CRITICAL)
-        self.host.send_message_id(M.MAVLINK_MSG_ID_FENCE_STATUS)
-        if not self._armed or self.host.body.on_ground:
-            return
-        self._fence_breach_action(self.fence_action())
+        self.failsafe.on_breach(b)
+
+    def reset_battery_failsafe(self) -> None:
+        self.failsafe.reset_battery()
 
     def apply_setpoint(self, mask: int, x: float, y: float, z: float, vx: float, vy: float, vz: float,
                        yaw: float | None) -> None:
-        use_pos = mask & 0b111 == 0
-        use_vel = mask & 0b111000 == 0
-        if not (use_pos or use_vel):
+        tg = setpoint_target(mask, x, y, z, vx, vy, vz, yaw, self.host.time_s)
+        if tg is None:
             self.host.counters["setpoints_rejected"] += 1
-            return
-        why = position_problem(x, y, z) if use_pos else velocity_problem(vx, vy, vz)
-        if why is not None:
-            self.refuse_target(why)
-            return
-        if yaw is not None and not math.isfinite(yaw):
-            yaw = None
-        t = self.host.time_s
-        if use_pos:
-            tg = Target("pos", x, y, z, vx, vy, vz, yaw, t, mask)
+        elif isinstance(tg, str):
+            self.refuse_target(tg)
         else:
-            tg = Target("vel", 0.0, 0.0, 0.0, vx, vy, vz, yaw, t, mask)
-        self._accept_setpoint(tg, use_pos)
+            self._accept_setpoint(tg, tg.kind == "pos")
 
     def refuse_target(self, why: str) -> None:
         """Count (and report once) a target that is never flown towards (sim/link/hardening.py)."""
@@ -499,8 +440,7 @@ class Autopilot:
         self.streams.set_interval_us(mid, interval_us, self.host.time_s)
         return ACCEPTED
 
-    def _no_stream(self, mid: int, follow_up: FollowUps) -> None:
-        """SET_MESSAGE_INTERVAL of a message this autopilot does not stream."""
+    def _no_stream(self, mid: int, follow_up: FollowUps) -> None: pass  # SET_MESSAGE_INTERVAL of a non-stream
 
     def fence_enable_command(self, enable: bool) -> int:
         return UNSUPPORTED
@@ -523,32 +463,27 @@ class Autopilot:
     def _disarmed_text(self, reason: str) -> str:
         return "Disarming motors"
 
-    def _limit_params(self) -> tuple[float, float, float, float, float]:
-        """(max speed, climb, descent, horizontal accel, land speed) from the parameters."""
-        raise NotImplementedError
+    def _limit_params(self) -> tuple[float, float, float, float, float]: raise NotImplementedError  # vmax, climb, descent, accel, land
     def _speed_override_applies(self) -> bool: return True
     def _guided_on_ground(self, pm: dyn.PointMass) -> dyn.Command | None: return None
     def _velocity_timed_out(self, tg: Target, t: float) -> bool: return False
-    def _dialect_failsafes(self, t: float) -> None: pass
-    def _gcs_loss_params(self) -> tuple[int, float]: raise NotImplementedError
-    def _report_gcs_failsafe(self) -> None: raise NotImplementedError
-    def _gcs_loss_action(self, action: int) -> None: raise NotImplementedError
-    def _report_gcs_regained(self) -> None: raise NotImplementedError
+    def dialect_failsafes(self, t: float) -> None: pass
+    def gcs_loss_params(self) -> tuple[int, float]: raise NotImplementedError
+    def report_gcs_failsafe(self) -> None: raise NotImplementedError
+    def gcs_loss_action(self, action: int) -> None: raise NotImplementedError
+    def report_gcs_regained(self) -> None: raise NotImplementedError
 
-    def _battery_is_low(self) -> bool: raise NotImplementedError
-    def _report_battery_low(self) -> None: raise NotImplementedError
-    def _battery_action_param(self) -> int: raise NotImplementedError
-    def _battery_action(self, action: int) -> None: raise NotImplementedError
-    def _fence_breach_action(self, action: int) -> None: raise NotImplementedError
-    def _is_gcs_heartbeat(self, msg: Any, src: tuple[int, int]) -> bool: raise NotImplementedError
+    def battery_is_low(self) -> bool: raise NotImplementedError
+    def report_battery_low(self) -> None: raise NotImplementedError
+    def battery_action_param(self) -> int: raise NotImplementedError
+    def battery_action(self, action: int) -> None: raise NotImplementedError
+    def fence_breach_action(self, action: int) -> None: raise NotImplementedError
+    def is_gcs_heartbeat(self, msg: Any, src: tuple[int, int]) -> bool: raise NotImplementedError
     def _accept_setpoint(self, tg: Target, use_pos: bool) -> None: raise NotImplementedError
 
     def on_heartbeat(self, msg: Any, src: tuple[int, int]) -> None:
-        if self._is_gcs_heartbeat(msg, src):
-            self._gcs_last_hb_s = self.host.time_s
-            if self._gcs_failsafe:
-                self._gcs_failsafe = False
-                self._report_gcs_regained()
+        if self.is_gcs_heartbeat(msg, src):
+            self.failsafe.gcs_heard(self.host.time_s)
 
     def on_request_event(self, msg: Any, src: tuple[int, int]) -> None:
         """PX4's events protocol (REQUEST_EVENT); ArduPilot ignores it."""
@@ -557,12 +492,6 @@ class Autopilot:
         """PX4 does not ACK SET_MODE (ArduPilot overrides)."""
     def _reposition_to(self, n: float, e: float, d: float, yaw: float | None, flags: float) -> int: raise NotImplementedError
 
-    def on_gps_glitch_edge(self, edge: str) -> None:
-        """A GPS glitch started or ended (sim/faults.py): the autopilot's own texts."""
-
-    def extras_due(self, t: float) -> list[int]:
-        """Ids of extra messages to send now (PX4's onboard-link ids)."""
-        return []
-
-    def on_no_space(self, mission_type: int, count: int, capacity: int) -> None:
-        """An upload larger than the vehicle holds (ArduPilot says so)."""
+    def on_gps_glitch_edge(self, edge: str) -> None: pass  # a GPS glitch started or ended: the texts
+    def extras_due(self, t: float) -> list[int]: return []  # extra message ids due now (PX4's)
+    def on_no_space(self, mission_type: int, count: int, capacity: int) -> None: pass  # upload too large

@@ -1,4 +1,4 @@
-"""AUTO missions: which item is flown, when it is reached, what it commands (Navigator).
+"""AUTO missions and RTL: which item is flown, when it is reached, what it commands; RTL's phases (Navigator).
 
 The navigator owns the mission's progress (current item, the wait at a reached waypoint); it asks
 its autopilot to change mode, hold or change speed. Local NED metres relative to home.
@@ -27,6 +27,33 @@ class Navigator:
         self._ap = ap
         self.index = 0
         self._wait_until_s: float | None = None
+        self._rtl_phase = 0        # 0 climb, 1 return at altitude, 3 land
+        self._rtl_alt_m = 15.0
+
+    def start_rtl(self, alt_m: float) -> None:
+        """RTL entered: climb to alt_m (relative) first."""
+        self._rtl_phase = 0
+        self._rtl_alt_m = alt_m
+
+    @property
+    def rtl_landing(self) -> bool:
+        return self._rtl_phase == 3
+
+    def rtl_command(self) -> dyn.Command:
+        ap = self._ap
+        pm = ap.host.body
+        alt = self._rtl_alt_m
+        if self._rtl_phase == 0:  # climb
+            if -pm.down_m >= alt - 0.3 or pm.on_ground and not ap.armed:
+                self._rtl_phase = 1
+            else:
+                return dyn.GoTo(ap.hold_point[0], ap.hold_point[1], -alt)
+        if self._rtl_phase == 1:  # return at altitude
+            if math.hypot(pm.north_m, pm.east_m) < 0.5:
+                self._rtl_phase = 3
+            else:
+                return dyn.GoTo(0.0, 0.0, -alt)
+        return dyn.Land(0.0, 0.0)
 
     def restart(self, first: int = 0) -> None:
         """Fly from item `first` (a new mission, MISSION_START, AUTO selected)."""
@@ -92,7 +119,7 @@ class Navigator:
                 return dyn.Land(n, e)
             if it.command == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
                 ap.set_mode(ap.dialect.rtl_mode, reason="mission RTL")
-                return ap.rtl_command()
+                return self.rtl_command()
             if it.command == M.MAV_CMD_DO_CHANGE_SPEED and it.param2 > 0:
                 ap.set_speed_override(it.param2)
             self.advance(quiet=True)  # DO_* and unknown commands: skip

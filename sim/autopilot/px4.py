@@ -168,13 +168,13 @@ class PX4(Autopilot):
     def fence_action(self) -> int:
         return int(self.params.get("GF_ACTION", 0))
 
-    def _dialect_failsafes(self, t: float) -> None:
+    def dialect_failsafes(self, t: float) -> None:
         # offboard loss -> AUTO.RTL -> back to OFFBOARD (sim/autopilot/px4_failsafe.py)
         self.offboard_failsafe.step(FailsafeInputs(t, self._mode, self._armed, self.host.body.on_ground,
                                                    self._last_setpoint_s, self.params.get("COM_OF_LOSS_T", 1.0),
                                                    int(self.params.get("COM_OBL_RC_ACT", 0))))
 
-    def _fence_breach_action(self, action: int) -> None:
+    def fence_breach_action(self, action: int) -> None:
         mode = {2: "AUTO.LOITER", 3: "AUTO.RTL", 5: "AUTO.LAND"}.get(action)
         if mode is not None:  # failsafe/framework.cpp: geofence is a generic cause
             self.report("Failsafe activated", M.MAV_SEVERITY_CRITICAL, f"geofence: {FAILSAFE_ACTION_WORD[mode]}")
@@ -185,35 +185,35 @@ class PX4(Autopilot):
         if mode is not None:
             self.set_mode(mode, reason="fence breach")
 
-    def _gcs_loss_params(self) -> tuple[int, float]:
+    def gcs_loss_params(self) -> tuple[int, float]:
         return int(self.params.get("NAV_DLL_ACT", 0)), self.params.get("COM_DL_LOSS_T", 10.0)
 
-    def _report_gcs_failsafe(self) -> None:
+    def report_gcs_failsafe(self) -> None:
         self.report("Failsafe activated", M.MAV_SEVERITY_CRITICAL, "GCS connection loss: switching to RTL")
 
-    def _gcs_loss_action(self, action: int) -> None:
+    def gcs_loss_action(self, action: int) -> None:
         mode = {1: "AUTO.LOITER", 2: "AUTO.RTL", 3: "AUTO.LAND"}.get(action)
         if action in (5, 6):
             self.disarm("datalink loss")
         elif mode is not None:
             self.set_mode(mode, reason="GCS failsafe")
 
-    def _report_gcs_regained(self) -> None:
+    def report_gcs_regained(self) -> None:
         self.report("GCS connection regained", M.MAV_SEVERITY_INFO)
 
-    def _is_gcs_heartbeat(self, msg: Any, src: tuple[int, int]) -> bool:
+    def is_gcs_heartbeat(self, msg: Any, src: tuple[int, int]) -> bool:
         return msg.type in (M.MAV_TYPE_GCS, M.MAV_TYPE_ONBOARD_CONTROLLER) or msg.autopilot == M.MAV_AUTOPILOT_INVALID
 
-    def _battery_is_low(self) -> bool:
+    def battery_is_low(self) -> bool:
         return self.battery.remaining_pct / 100.0 <= self.params.get("BAT_LOW_THR", 0.15)
 
-    def _report_battery_low(self) -> None:
+    def report_battery_low(self) -> None:
         self.report("Low battery level, return advised", M.MAV_SEVERITY_CRITICAL)
 
-    def _battery_action_param(self) -> int:
+    def battery_action_param(self) -> int:
         return int(self.params.get("COM_LOW_BAT_ACT", 0))
 
-    def _battery_action(self, action: int) -> None:
+    def battery_action(self, action: int) -> None:
         mode = {1: "AUTO.RTL", 2: "AUTO.LAND", 3: "AUTO.RTL"}.get(action)
         if mode is not None:
             self.set_mode(mode, reason="battery failsafe")

@@ -14,6 +14,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from ..link.hardening import latlon_problem, position_problem, velocity_problem
 from ..physics.point_mass import PointMass
+from ..state import Target
 from ..world.fences import Origin
 
 M = mavlink
@@ -96,3 +97,20 @@ def reposition_target(pm: PointMass, origin: Origin, speed: float, x: float, y: 
     if why is not None:
         return why
     return (n, e, d)
+
+
+def setpoint_target(mask: int, x: float, y: float, z: float, vx: float, vy: float, vz: float,
+                    yaw: float | None, t_s: float) -> Target | str | None:
+    """The Target a setpoint's type mask selects (None: neither position nor velocity; str: implausible)."""
+    use_pos = mask & 0b111 == 0
+    use_vel = mask & 0b111000 == 0
+    if not (use_pos or use_vel):
+        return None
+    why = position_problem(x, y, z) if use_pos else velocity_problem(vx, vy, vz)
+    if why is not None:
+        return why
+    if yaw is not None and not math.isfinite(yaw):
+        yaw = None
+    if use_pos:
+        return Target("pos", x, y, z, vx, vy, vz, yaw, t_s, mask)
+    return Target("vel", 0.0, 0.0, 0.0, vx, vy, vz, yaw, t_s, mask)
