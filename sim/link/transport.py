@@ -42,7 +42,7 @@ PROTECTED_MSG_IDS = frozenset({
 MessageSink = Callable[[Any, tuple[int, int]], None]
 
 
-#: Ids ardupilotmega lacks that the vehicle still answers (sim/handlers.py ``UNKNOWN_<id>``):
+#: Ids ardupilotmega lacks that the vehicle still answers (sim/autopilot/messages.py ``UNKNOWN_<id>``):
 #: REQUEST_EVENT (412, PX4's events protocol).
 RAW_HANDLED_IDS = frozenset({412})
 

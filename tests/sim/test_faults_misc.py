@@ -83,7 +83,7 @@ async def test_asyncio_api_and_two_vehicles_side_by_side():
             await a.wait_until(lambda s: s.armed, 0.2)
         a.pilot_set_mode("GUIDED")
         await a.wait_until(lambda s: s.mode == "GUIDED", 2)
-    assert a._transport.is_closing() and b._task is None
+    assert a.link.transport.is_closing() and b._task is None
     await asyncio.sleep(0)
 
 

@@ -218,7 +218,7 @@ def test_a_vehicle_that_cannot_bind_closes_the_others():
         with pytest.raises(OSError):
             asyncio.run(run())
     first = fleet.vehicles[0]
-    assert first._task is None and first._transport is not None and first._transport.is_closing()
+    assert first._task is None and first.link.transport is not None and first.link.transport.is_closing()
 
 
 def test_min_pair_distance_is_3d_for_3d_points():
