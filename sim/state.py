@@ -31,11 +31,11 @@ class VehicleState:
     landed_state: int
     breach_count: int
     in_breach: bool
-    collision_count: int = 0    # entries into unmapped obstacles (sim/collisions.py)
+    collision_count: int = 0    # entries into unmapped obstacles (sim/world/collisions.py)
     in_collision: bool = False
 
 
-@dataclass(slots=True)
+@dataclass(frozen=True, slots=True)
 class Target:
     """Guided/offboard target in local NED. kind: 'pos' | 'vel' | 'takeoff'."""
 

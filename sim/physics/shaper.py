@@ -153,3 +153,9 @@ def stopping_point(n: float, e: float, vn: float, ve: float, accel_mps2: float, 
         return n, e
     d = stopping_distance(sp, accel_mps2, jerk_mps3) + sp * reaction_s
     return n + vn / sp * d, e + ve / sp * d
+
+
+def braking_point(n: float, e: float, vn: float, ve: float, accel_mps2: float) -> tuple[float, float]:
+    """Where braking at ``accel_mps2`` from (n, e) at (vn, ve) ends, v²/2a on (NE m)."""
+    k = math.hypot(vn, ve) / (2.0 * accel_mps2)
+    return n + vn * k, e + ve * k

@@ -1,4 +1,4 @@
-"""The mock fleet (sim/fleet.py): several vehicles on one loop, the separation truth and its log."""
+"""The mock fleet (sim/fleet/fleet.py): several vehicles on one loop, the separation truth and its log."""
 
 from __future__ import annotations
 
@@ -17,10 +17,10 @@ from hypothesis import strategies as st
 from pymavlink import mavutil
 
 from sim import VehicleConfig
-from sim.fleet import MockFleet, min_pair_distance
-from sim.fences import Origin
+from sim.fleet.fleet import MockFleet, min_pair_distance
+from sim.world.fences import Origin
 from sim.log import read_log
-from sim.traffic import TrafficSet
+from sim.world.traffic import TrafficSet
 
 MAV = mavutil.mavlink
 LAT0, LON0, ALT0 = 47.3977, 8.5456, 488.0
@@ -137,7 +137,7 @@ def test_three_vehicles_bind_distinct_ports_and_answer_with_their_sysids(tmp_pat
     assert np.allclose(tr[3][:, 1:], [0.0, 20.0], atol=0.05)  # vehicle 3 sat 20 m east of the origin
     assert fleet.breaches == {1: 0, 2: 0, 3: 0} and fleet.collisions == {1: 0, 2: 0, 3: 0}
     assert fleet.min_traffic_m == {1: math.inf, 2: math.inf, 3: math.inf}
-    assert all(v._transport is None or v._transport.is_closing() for v in fleet.vehicles)
+    assert all(v.link.transport is None or v.link.transport.is_closing() for v in fleet.vehicles)
     recs = read_log(tmp_path / "fleet.jsonl")
     first, last = recs[0], recs[-1]
     assert first["event"] == "fleet_start" and first["separation_m"] == 5.0
@@ -219,7 +219,7 @@ def test_a_vehicle_that_cannot_bind_closes_the_others():
         with pytest.raises(OSError):
             asyncio.run(run())
     first = fleet.vehicles[0]
-    assert first._task is None and first._transport is not None and first._transport.is_closing()
+    assert first._task is None and first.link.transport is not None and first.link.transport.is_closing()
 
 
 def test_min_pair_distance_is_3d_for_3d_points():

@@ -17,11 +17,11 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega, development
 from pymavlink.generator.mavcrc import x25crc
 
-from sim import dynamics as dyn
-from sim.events import CRC_EXTRA, EVENTS, event_id, events_for_statustext
+from sim.physics import point_mass as dyn
+from sim.autopilot.events import CRC_EXTRA, EVENTS, event_id, events_for_statustext
 from sim.log import read_log
 from sim.physics.horizontal import motion_for
-from sim.tracking import ARDUPILOT_TRACKING, Tracker
+from sim.physics.tracking import ARDUPILOT_TRACKING, Tracker
 
 MAV = mavutil.mavlink
 NAN = float("nan")
@@ -487,7 +487,7 @@ def test_px4_does_not_stream_fence_status_and_reports_breach_by_event(threaded_v
             got += _collect(c, ["UNKNOWN_410", "FENCE_STATUS"], 2.0)
     (spec,) = events_for_statustext("Geofence violation: approaching or outside geofence")
     assert spec.id == 0x01022EAB  # check_gf_violation_custom_gf, as PX4 main sent it
-    assert spec.id in _event_ids(got), (v._px4_extras.sent, [m.get_type() for m in got])
+    assert spec.id in _event_ids(got), (v.autopilot.events.sent, [m.get_type() for m in got])
     assert not any(m.get_type() == "FENCE_STATUS" for m in got)
 
 

@@ -14,8 +14,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .physics.horizontal import HorizontalMotion
-from .physics.position_control import HorizontalTarget
+from .horizontal import HorizontalMotion
+from .position_control import HorizontalTarget
 
 GRAVITY_MPS2 = 9.80665
 
