@@ -24,6 +24,9 @@ ROOT = Path(__file__).resolve().parent.parent
 SUITE_FAMILIES = ("sparse", "dense", "corridors", "traps", "mazes")
 SPEEDS_MPS = (3.0, 5.0, 10.0)
 TARGETS = ("pos+vel", "position")
+#: The wind rows: 8 m/s from the east (SITL's SIM_WIND_SPD 8, SIM_WIND_DIR 90), the paper maps,
+#: position + velocity targets — the calm rows beside them are the baseline.
+WIND = (8.0, 90.0)
 
 
 def suite_sample(directory: Path, seed: int = 0) -> list[Path]:
@@ -56,6 +59,8 @@ def bench_cruise(quick: bool = False, rate_hz: float = 20.0, speedup: float = 10
                 for speed in speeds:
                     for target in targets:
                         rows.append(_fly(m, d, speed, target, rate_hz, speedup))
+                    if m.stem in ("map1", "map2") and "pos+vel" in targets:
+                        rows.append(_fly(m, d, speed, "pos+vel", rate_hz, speedup, wind=WIND))
     return rows
 
 
@@ -78,7 +83,8 @@ def lower_bound_s(flight) -> float:
     return time_optimal_s(route, Limits(pace["speed_mps"], pace["accel_mps2"], lat))
 
 
-def _fly(m: Path, d: str, speed: float, target: str, rate_hz: float, speedup: float) -> dict:
+def _fly(m: Path, d: str, speed: float, target: str, rate_hz: float, speedup: float,
+         wind: tuple[float, float] | None = None) -> dict:
     import asyncio
     from dataclasses import replace
 
@@ -88,7 +94,10 @@ def _fly(m: Path, d: str, speed: float, target: str, rate_hz: float, speedup: fl
 
     cruise = CruiseConfig(speed_mps=speed, feed_forward=target == "pos+vel")
     cfg = replace(mission_config(rate_hz=rate_hz, time_scale=speedup, seed=0), cruise=cruise)
-    res = asyncio.run(run_demo(m, d, speedup, mission_cfg=cfg, vehicle_overrides={"seed": 0}))
+    from sim.physics.wind import WindConfig
+
+    overrides: dict = {"seed": 0} | ({} if wind is None else {"wind": WindConfig(*wind)})
+    res = asyncio.run(run_demo(m, d, speedup, mission_cfg=cfg, vehicle_overrides=overrides))
     f = res.flight
     sm = f.summary()
     route = route_of(f)
@@ -96,7 +105,8 @@ def _fly(m: Path, d: str, speed: float, target: str, rate_hz: float, speedup: fl
     bound = lower_bound_s(f)
     legs = sm["takeoff_to_arrival_s"]
     ok = legs is not None and np.isfinite(legs) and np.isfinite(bound) and bound > 0
-    return {"map": m.stem, "dialect": d, "speed_mps": speed, "target": target, "exit": res.exit_code,
+    return {"map": m.stem, "dialect": d, "speed_mps": speed, "target": target,
+            "wind": "calm" if wind is None else f"{wind[0]:g} m/s from {wind[1]:g}°", "exit": res.exit_code,
             "legs_s": legs, "bound_s": round(bound, 1), "ratio": round(legs / bound, 2) if ok else float("nan"),
             "path_m": sm["path_length_m"], "route_m": round(route_m, 1),
             "path_ratio": round(sm["path_length_m"] / route_m, 3) if sm["path_length_m"] and route_m > 0 else float("nan"),
@@ -123,19 +133,20 @@ def run_cruise_bench(quick: bool = False, json_out: str | None = None) -> int:
     con = Console() if sys.stdout.isatty() else Console(width=170)
     t = Table(title=f"continuous flight against the time-optimal time of its route, mock vehicle, --rate 20, speedup 10 "
                     f"({platform.processor() or platform.machine()}, {platform.python_version()})")
-    for c in ("map", "dialect", "m/s", "target", "exit", "legs s", "bound s", "ratio", "path m", "route m", "path/route",
+    for c in ("map", "dialect", "m/s", "target", "wind", "exit", "legs s", "bound s", "ratio", "path m", "route m", "path/route",
               "fallbacks", "min clear m", "mean m/s", "breaches"):
         t.add_column(c, justify="right")
     for r in rows:
-        t.add_row(r["map"], r["dialect"], f"{r['speed_mps']:g}", r["target"], str(r["exit"]), f"{r['legs_s']}",
+        t.add_row(r["map"], r["dialect"], f"{r['speed_mps']:g}", r["target"], r["wind"], str(r["exit"]), f"{r['legs_s']}",
                   f"{r['bound_s']}", f"{r['ratio']}", f"{r['path_m']}", f"{r['route_m']}", f"{r['path_ratio']}",
                   str(r["fallbacks"]), f"{r['min_clear_m']}", f"{r['mean_mps']}", str(r["breaches"]))
     con.print(t)
-    for target in sorted({r["target"] for r in rows}):
+    for target, wind in sorted({(r["target"], r["wind"]) for r in rows}):
         for speed in sorted({r["speed_mps"] for r in rows}):
-            sel = [r for r in rows if r["target"] == target and r["speed_mps"] == speed and r["ratio"] == r["ratio"]]
+            sel = [r for r in rows if r["target"] == target and r["wind"] == wind and r["speed_mps"] == speed
+                   and r["ratio"] == r["ratio"]]
             if sel:
-                con.print(f"{target} at {speed:g} m/s: time / bound median {statistics.median(r['ratio'] for r in sel):.2f} "
+                con.print(f"{target}, {wind}, at {speed:g} m/s: time / bound median {statistics.median(r['ratio'] for r in sel):.2f} "
                           f"(worst {max(r['ratio'] for r in sel):.2f}), path / route worst "
                           f"{max(r['path_ratio'] for r in sel):.3f}, fallbacks {sum(r['fallbacks'] for r in sel)} "
                           f"over {len(sel)} flights")

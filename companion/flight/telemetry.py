@@ -29,7 +29,7 @@ from companion.flight.dialects import ARDUPILOT, Dialect
 from companion.flight.errors import NotReady
 from companion.flight.target_ledger import TargetLedger
 from companion.flight.trust import PositionTrust, TrustConfig
-from companion.flight.wind_watch import tilt_of
+from companion.flight.wind_watch import tilt_ne_of, tilt_of
 from companion.geo.frames import LocalFrame
 from companion.mavlink.link import Link
 from companion.mavlink.px4_events import FAILSAFE_EVENTS
@@ -73,6 +73,8 @@ class VehicleState:
     velocity_ned: tuple[float, float, float] = (0.0, 0.0, 0.0)  # m/s, from the position source
     #: The lean from the vertical (rad), from ATTITUDE's roll and pitch; None until one is heard.
     tilt_rad: float | None = None
+    #: The lean as a vector over the ground (rad towards north, towards east): where the thrust pushes.
+    tilt_ne_rad: tuple[float, float] | None = None
     attitude_monotonic: float | None = None
     local_ned: tuple[float, float, float] | None = None      # (north_m, east_m, down_m) from the EKF origin
     local_monotonic: float | None = None
@@ -188,6 +190,7 @@ class VehicleTelemetry:
                     self.pose.add_position(m.time_boot_ms * 1e-3, float(ne[0]), float(ne[1]), vn, ve)
         elif t == "ATTITUDE":
             s.tilt_rad = tilt_of(float(m.roll), float(m.pitch))
+            s.tilt_ne_rad = tilt_ne_of(float(m.roll), float(m.pitch), float(m.yaw))
             s.attitude_monotonic = now
             if self.pose is not None:
                 self.pose.add_yaw(m.time_boot_ms * 1e-3, m.yaw)

@@ -54,7 +54,7 @@ async def wind_guard(vehicle, on_event: Callable[..., None], own_mode_change: Ca
         target = vehicle.control.target_ne
         vn, ve, _ = s.velocity_ned
         verdict = watch.update(vehicle.vehicle_time_s(), s.tilt_rad, np.array([vn, ve]), vehicle.position_ne(),
-                               None if target is None else np.asarray(target, dtype=float))
+                               None if target is None else np.asarray(target, dtype=float), s.tilt_ne_rad)
         if verdict is None:
             continue
         fields = dict(tilt_deg=round(verdict.tilt_deg, 1), limit_deg=round(verdict.limit_deg, 1),

@@ -9,7 +9,9 @@ signs the vehicle cannot hide, each sustained for ``sustain_s``:
 - the ground speed towards where the vehicle is sent is short of what was asked (below
   ``min_progress_mps``);
 - the vehicle drifts: its speed over the ground *away* from its target exceeds ``drift_mps``
-  (a target that runs ahead of a slow vehicle is not a drift: the vehicle must lose ground).
+  (a target that runs ahead of a slow vehicle is not a drift: the vehicle must lose ground), and
+  downwind — within 60° of the direction opposite to the lean it hovered at (an overshoot of a
+  target upwind or across the wind is the vehicle's momentum, not the wind).
 
 On ArduCopter SITL at 12 m/s from the east the copter sat at its 30° limit and was blown west at
 2–4 m/s, 41–95 m, out of the operating area; at 8 m/s it held (22°). The watch says so early: a
@@ -60,6 +62,13 @@ class WindVerdict:
                 f"pushed {self.drift_mps:.1f} m/s towards {self.drift_towards_deg:.0f}°")
 
 
+def tilt_ne_of(roll_rad: float, pitch_rad: float, yaw_rad: float) -> tuple[float, float]:
+    """The lean over the ground (rad towards north, towards east): nose down (pitch < 0) leans
+    forward along the heading, right side down (roll > 0) to its right (small angles)."""
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    return -c * pitch_rad - s * roll_rad, -s * pitch_rad + c * roll_rad
+
+
 def tilt_of(roll_rad: float, pitch_rad: float) -> float:
     """The lean of the body's z axis from the vertical (rad) for ATTITUDE's roll and pitch."""
     c = math.cos(roll_rad) * math.cos(pitch_rad)
@@ -74,13 +83,18 @@ class WindWatch:
         self._at_limit_since: float | None = None
         self._strong_since: float | None = None
         self._told_strong = False
+        self.hover_lean_ne: np.ndarray | None = None   # the lean at the last windy hover
         self.max_tilt_rad = 0.0
 
     def update(self, t_s: float, tilt_rad: float, v_ne: np.ndarray, p_ne: np.ndarray,
-               target_ne: np.ndarray | None) -> WindVerdict | None:
-        """One sample. ``target_ne`` is where the vehicle is sent (None: nothing asked, nothing judged)."""
+               target_ne: np.ndarray | None, tilt_ne_rad: tuple[float, float] | None = None) -> WindVerdict | None:
+        """One sample. ``target_ne`` is where the vehicle is sent (None: nothing asked, nothing judged);
+        ``tilt_ne_rad`` the lean over the ground (None: downwind is not judged)."""
         cfg = self.config
         self.max_tilt_rad = max(self.max_tilt_rad, tilt_rad)
+        v_arr = np.asarray(v_ne, dtype=float)
+        if tilt_ne_rad is not None and float(np.hypot(*v_arr)) < 0.5 and tilt_rad > 0.5 * cfg.strong_fraction * cfg.tilt_limit_rad:
+            self.hover_lean_ne = np.asarray(tilt_ne_rad, dtype=float)  # hovering against the wind
         if target_ne is None:
             self._at_limit_since = self._strong_since = None
             return None
@@ -90,7 +104,7 @@ class WindWatch:
         speed = float(np.hypot(*v))
         toward = float(v @ to_target / dist) if dist > 1e-6 else 0.0
         short = toward < cfg.min_progress_mps and (dist > 1.0)
-        drifting = -toward > cfg.drift_mps
+        drifting = -toward > cfg.drift_mps and self._downwind(v)
         at_limit = tilt_rad >= cfg.at_limit_fraction * cfg.tilt_limit_rad
         if at_limit and short and drifting:
             if self._at_limit_since is None:
@@ -112,3 +126,14 @@ class WindWatch:
             self._told_strong = True
             return WindVerdict("strong", **verdict)
         return None
+
+
+    def _downwind(self, v: np.ndarray) -> bool:
+        """Whether velocity ``v`` points within 60° of downwind (True when no hover lean is known)."""
+        lean = self.hover_lean_ne
+        if lean is None:
+            return True
+        speed, lm = float(np.hypot(*v)), float(np.hypot(*lean))
+        if speed < 1e-6 or lm < 1e-6:
+            return True
+        return float(-(v @ lean)) / (speed * lm) >= math.cos(math.radians(60.0))

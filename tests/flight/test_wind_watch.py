@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from companion.flight.wind_watch import WindWatch, WindWatchConfig, tilt_of
+from companion.flight.wind_watch import WindWatch, WindWatchConfig, tilt_ne_of, tilt_of
 from sim.physics.horizontal import motion_for
 from sim.physics.position_control import HorizontalTarget
 from sim.physics.wind import Wind, WindConfig
@@ -27,7 +27,8 @@ def _hold(wind_mps: float, seconds: float = 30.0, target=(0.0, 0.0)):
     for k in range(int(seconds / DT)):
         n, e, vn, ve = motion.step(tgt, n, e, vn, ve)
         worst = max(worst, math.hypot(n - target[0], e - target[1]))
-        v = watch.update(k * DT, motion.tilt_rad, np.array([vn, ve]), np.array([n, e]), np.array(target))
+        v = watch.update(k * DT, motion.tilt_rad, np.array([vn, ve]), np.array([n, e]), np.array(target),
+                         motion.airframe.tilt_ne_rad)
         if v is not None:
             verdicts.append((v, math.hypot(n - target[0], e - target[1])))
             if v.kind == "overpowered":
@@ -57,6 +58,20 @@ def test_calm_says_nothing():
     assert verdicts == [] and worst < 0.05
 
 
+def test_an_overshoot_upwind_is_not_a_drift():
+    """At the limit and moving away from its target — but upwind of its hover lean: momentum."""
+    watch = WindWatch(WindWatchConfig(tilt_limit_rad=math.radians(30.0)))
+    lean_into_east = (0.0, math.radians(22.0))
+    watch.update(0.0, math.radians(22.0), np.zeros(2), np.zeros(2), np.zeros(2), lean_into_east)  # windy hover
+    for k in range(100):
+        v = watch.update(0.1 * k, math.radians(30.0), np.array([0.0, 2.0]), np.array([0.0, 5.0 + 0.2 * k]),
+                         np.zeros(2), (0.0, -math.radians(30.0)))
+        assert v is None or v.kind == "strong"
+    west = [watch.update(10.0 + 0.1 * k, math.radians(30.0), np.array([0.0, -2.0]), np.array([0.0, -0.2 * k]),
+                         np.array([0.0, 5.0]), lean_into_east) for k in range(40)]
+    assert any(v is not None and v.kind == "overpowered" for v in west)  # blown downwind: told
+
+
 def test_tilt_of_roll_and_pitch():
     assert tilt_of(0.0, 0.0) == 0.0
     assert tilt_of(math.radians(30), 0.0) == pytest.approx(math.radians(30))
@@ -67,3 +82,10 @@ def test_nothing_is_judged_without_a_target():
     watch = WindWatch()
     for k in range(500):
         assert watch.update(k * 0.1, math.radians(30), np.array([-3.0, 0.0]), np.array([0.0, 0.0]), None) is None
+
+
+def test_the_lean_over_the_ground_from_roll_pitch_and_yaw():
+    assert tilt_ne_of(0.0, -0.2, 0.0) == pytest.approx((0.2, 0.0))  # nose down heading north: north
+    assert tilt_ne_of(0.2, 0.0, 0.0) == pytest.approx((0.0, 0.2))   # right side down: east
+    n, e = tilt_ne_of(0.0, -0.2, math.pi / 2)                        # nose down heading east: east
+    assert n == pytest.approx(0.0, abs=1e-12) and e == pytest.approx(0.2)
