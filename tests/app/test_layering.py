@@ -43,11 +43,11 @@ def test_every_exit_code_is_declared_once_in_exits():
     from companion import exits
 
     declared = [n for n in _assigned_names(_tree(COMPANION / "exits.py")) if n.startswith("EXIT_")]
-    assert sorted(declared) == sorted(exits.__all__) and len(declared) == len(set(declared)) == 13
+    assert sorted(declared) == sorted(exits.__all__) and len(declared) == len(set(declared)) == 14
     assert {n: getattr(exits, n) for n in declared} == {
         "EXIT_OK": 0, "EXIT_FAILED": 1, "EXIT_BAD_INPUT": 2, "EXIT_LINK": 3, "EXIT_REJECTED": 4, "EXIT_PILOT": 5,
         "EXIT_STUCK": 6, "EXIT_SIGNING": 7, "EXIT_BREACH": 8, "EXIT_POSITION": 9, "EXIT_FENCES": 10,
-        "EXIT_SENSORS": 11, "EXIT_INTERRUPTED": 130}
+        "EXIT_SENSORS": 11, "EXIT_WIND": 12, "EXIT_INTERRUPTED": 130}
     elsewhere = []
     for path in sorted(COMPANION.rglob("*.py")):
         rel = str(path.relative_to(ROOT))
