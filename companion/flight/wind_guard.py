@@ -18,6 +18,7 @@ import math
 from collections.abc import Callable
 
 import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 from companion.flight.errors import WindBeyondLimit
 from companion.flight.speed_setting import read_param
@@ -25,6 +26,8 @@ from companion.flight.wind_watch import WindWatch, WindWatchConfig
 
 log = logging.getLogger("companion.flight.mission")
 
+#: ATTITUDE at 10 Hz: the lean the watch needs (vehicle time).
+ATTITUDE_INTERVAL_US = 100_000.0
 #: The tilt parameter (name, scale to degrees, default degrees) of each dialect.
 TILT_PARAMS = {"ardupilot": ("ANGLE_MAX", 0.01, 30.0), "px4": ("MPC_TILTMAX_AIR", 1.0, 45.0)}
 
@@ -43,6 +46,9 @@ async def wind_guard(vehicle, on_event: Callable[..., None], own_mode_change: Ca
     flight's setpoint stream still runs, so PX4 leaves OFFBOARD for LAND, not for its offboard-loss
     failsafe) and raises :class:`WindBeyondLimit`; runs until cancelled."""
     limit = await read_tilt_limit_rad(vehicle, max(1.0 / time_scale, 0.5))
+    # the lean comes in ATTITUDE, which ArduCopter streams on a link only at its SRn_EXTRA1 rate
+    # (SITL's companion port sent none): ask for it at 10 Hz; a vehicle that refuses is logged
+    await vehicle.set_message_interval(mav2.MAVLINK_MSG_ID_ATTITUDE, ATTITUDE_INTERVAL_US)
     watch = WindWatch(WindWatchConfig(tilt_limit_rad=limit))
     period = poll_s / time_scale
     while True:
