@@ -4,6 +4,7 @@ the closest approach to traffic — is the mock vehicles', never the companion's
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -86,11 +87,15 @@ async def test_adsb_traffic_crossing_the_route_makes_the_vehicle_give_way():
     assert any("traffic:A1B2C3" in e["near"] for e in waited)
 
 
-async def test_without_its_traffic_exclusion_the_same_vehicle_flies_into_the_aircraft():
-    """The negative of the test above: the vehicle's route really meets the aircraft's exclusion —
-    the bound the test above holds (radius − 2 m) is broken without the rule. The encounter's
-    timing follows the loopback's wall clock (issue 26): 5 m inside was too tight on a busy CI box
-    (17.7 m and 19.1 m seen against the 20 m radius)."""
-    res = await run_fleet_demo(GEO / "traffic_crossing.json", speedup=SPEEDUP,
-                               fleet_cfg=FleetConfig(traffic_radius_m=0.1, traffic_lookahead_s=0.0))
+async def test_without_its_traffic_exclusion_the_same_vehicle_flies_into_the_aircraft(tmp_path):
+    """The negative of the test above: the vehicle's route really meets the aircraft — the bound the
+    test above holds (radius − 2 m) is broken without the rule. The encounter must not hang on the
+    vehicle's timing (it follows the loopback's wall clock, issue 26: a busy CI box flew the route
+    late and passed behind the 10 m/s aircraft), so here the same aircraft crosses at 0.1 m/s: it
+    sits beside the route (5–10 m east of it) whenever the vehicle passes."""
+    scenario = json.loads((GEO / "traffic_crossing.json").read_text())
+    scenario["traffic"][0]["track"] = [[0, 40, 60], [200, 40, 40]]
+    slow = tmp_path / "traffic_crossing_slow.json"
+    slow.write_text(json.dumps(scenario))
+    res = await run_fleet_demo(slow, speedup=SPEEDUP, fleet_cfg=FleetConfig(traffic_radius_m=0.1, traffic_lookahead_s=0.0))
     assert res.min_traffic_m[1] < FleetConfig().traffic_radius_m - 2.0
