@@ -21,7 +21,7 @@ def _events(res, name: str) -> list[dict]:
 @pytest.mark.parametrize("dialect", [
     # known defect (issue 24, open): in a steady 8 m/s from the east the mock ArduCopter, at its 30°
     # limit past map #1's zone at (66-74, 50-55), still enters it in about 1 flight of 10 under load
-    # (0 of 50 SITL samples: SITL's own 8 m/s runs kept 2.12-2.83 m); the lean governor made it rarer
+    # (ArduCopter SITL's own 8 m/s flights kept 2.12-2.83 m of every zone); the lean governor made it rarer
     pytest.param("ardupilot", marks=pytest.mark.xfail(reason="issue 24: 8 m/s on the mock ArduCopter, "
                                                              "an occasional zone entry at the tilt limit",
                                                       strict=False)),
