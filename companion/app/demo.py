@@ -384,7 +384,7 @@ async def run_demo(map_path: str | Path = defaults.DEMO_MAP, dialect: str = defa
 
 async def _beside(run_there: Callable, during: Callable[[MockVehicle], Awaitable[object]], v: MockVehicle) -> None:
     """Run ``during(v)`` on the vehicle's loop; cancelling this cancels it there too."""
-    fut = run_there(during(v))
+    fut = asyncio.ensure_future(run_there(during(v)))  # a coroutine on our own loop, a future from the thread's
     try:
         await fut
     except asyncio.CancelledError:

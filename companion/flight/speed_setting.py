@@ -49,10 +49,18 @@ class SpeedParams:
     tilt_default_deg: float
     commit: str
     commit_default: float
+    stop_lag_s: float = 0.0
 
 
+#: ArduCopter: after GUID_TIMEOUT the target stops and the vehicle brakes from full speed, but not
+#: at once: the acceleration ramps at PSC_JERK_XY (WPNAV_ACCEL / PSC_JERK_XY = 0.5 s at the
+#: defaults), and a link back just after the timeout finds it still fast and BRAKE starts the stop
+#: again (ModeBrake's jerk-limited exponential tail: 22 m from 10 m/s on SITL, the brake_mode
+#: trace). Measured on the mock fitted to those traces, a 3 s outage at 4.9 m/s took the vehicle
+#: 0.85 s of its speed further than v·GUID_TIMEOUT + v²/(2a); the commitment adds 1 s of it.
+AP_STOP_LAG_S = 1.0
 PARAMS = {"ardupilot": SpeedParams("WPNAV_SPEED", None, "WPNAV_ACCEL", 0.01, "ANGLE_MAX", 0.01, 30.0,
-                                   "GUID_TIMEOUT", 3.0),
+                                   "GUID_TIMEOUT", 3.0, AP_STOP_LAG_S),
           # PX4: the commitment is 1 / MPC_XY_P (0.95 /s): offboard holds the last setpoint and its
           # feed-forward, so the vehicle settles v / P past it before COM_OF_LOSS_T's failsafe
           "px4": SpeedParams("MPC_XY_CRUISE", "MPC_XY_VEL_MAX", "MPC_ACC_HOR", 1.0, "MPC_TILTMAX_AIR", 1.0, 45.0,
@@ -113,7 +121,7 @@ async def set_pace(vehicle, cfg: CruiseConfig, time_scale: float = 1.0) -> Pace:
     tilt_deg = tilt_read * p.tilt_scale if tilt_read is not None else p.tilt_default_deg
     lat = min(accel, GRAVITY_MPS2 * math.tan(math.radians(min(tilt_deg, 80.0))))
     commit = commit_read if commit_read is not None else p.commit_default
-    commit_s = 1.0 / commit if dialect == "px4" else commit
+    commit_s = (1.0 / commit if dialect == "px4" else commit) + p.stop_lag_s
     tilt_rad = math.radians(min(tilt_deg, 80.0))
     if cfg.speed_mps is None:
         return Pace(cruise, limit, accel, source, lat, commit_s, tilt_rad)

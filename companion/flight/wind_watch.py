@@ -37,6 +37,10 @@ class WindWatchConfig:
     sustain_s: float = 1.5
     min_progress_mps: float = 0.5
     drift_mps: float = 0.7
+    #: "strong" is judged only this slow over the ground (m/s): in flight the lean also carries the
+    #: drag and the acceleration (a calm ArduCopter leans 22° accelerating to 5 m/s and 29° at
+    #: 10 m/s), near rest it is the wind's alone
+    strong_below_mps: float = 1.5
 
     def __post_init__(self) -> None:
         if not (0.05 < self.tilt_limit_rad < 1.5):
@@ -111,7 +115,7 @@ class WindWatch:
                 self._at_limit_since = t_s
         else:
             self._at_limit_since = None
-        if tilt_rad >= cfg.strong_fraction * cfg.tilt_limit_rad:
+        if tilt_rad >= cfg.strong_fraction * cfg.tilt_limit_rad and speed < cfg.strong_below_mps:
             if self._strong_since is None:
                 self._strong_since = t_s
         else:

@@ -338,7 +338,8 @@ class Autopilot:
         # estimate is off by the glitch, and the vehicle flies so that the *estimate* reaches the target.
         dn, de = self.faults.gps_offset_ne_m(t)
         ff = 0.0 if tg.type_mask & 0b111000 else 1.0  # a position + velocity setpoint: velocity feed-forward
-        return dyn.GoTo(tg.n - dn, tg.e - de, tg.d, yaw, vn_ff_mps=tg.vn * ff, ve_ff_mps=tg.ve * ff, t_set_s=tg.t_s)
+        return dyn.GoTo(tg.n - dn, tg.e - de, tg.d, yaw, vn_ff_mps=tg.vn * ff, ve_ff_mps=tg.ve * ff, t_set_s=tg.t_s,
+                        age_s=t - tg.t_s)
 
     def auto_yaw(self) -> float | None:
         """The heading a guided/offboard target that ignores yaw gets (None = keep the current one)."""

@@ -62,7 +62,8 @@ class Idle:
 class GoTo:
     """Fly to / hold a position (NED m). speed_h_mps overrides the horizontal limit if given;
     vn/ve_ff_mps is a setpoint's velocity feed-forward, t_set_s when the setpoint arrived (< 0:
-    a hold point, not a setpoint)."""
+    a hold point, not a setpoint), age_s how long ago (s: ArduCopter stops advancing a position +
+    velocity target once it is older than GUID_TIMEOUT)."""
 
     north_m: float
     east_m: float
@@ -72,6 +73,7 @@ class GoTo:
     vn_ff_mps: float = 0.0
     ve_ff_mps: float = 0.0
     t_set_s: float = -1.0
+    age_s: float = 0.0
     smooth: bool = False   # PX4 AUTO modes: the navigator's target, jerk-limited (sim/physics/shaper.py)
 
 
@@ -192,7 +194,8 @@ def step(s: PointMass, cmd: Command, limits: Limits, dt_s: float,
                                       smooth=cmd.smooth)
         if motion.wind is not None:
             motion.wind.at_altitude(-s.down_m)
-        n, e, vn, ve = motion.step(target, s.north_m, s.east_m, s.vn_mps, s.ve_mps)
+        age = cmd.age_s if isinstance(cmd, GoTo) else 0.0
+        n, e, vn, ve = motion.step(target, s.north_m, s.east_m, s.vn_mps, s.ve_mps, target_age_s=age)
         d = s.down_m + vd * dt_s
         if d >= 0.0:
             motion.ground()

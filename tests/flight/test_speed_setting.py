@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from companion.flight.cruise import CruiseConfig
-from companion.flight.speed_setting import set_pace
+from companion.flight.speed_setting import AP_STOP_LAG_S, set_pace
 
 HOME = (47.3977, 8.5456, 488.0, 0.0)
 
@@ -81,7 +81,8 @@ async def test_px4_offboard_ignores_do_change_speed_and_the_pace_still_holds(tmp
 
 
 @pytest.mark.parametrize("dialect,params,commit_s", [
-    ("ardupilot", {"GUID_TIMEOUT": 2.0}, 2.0),     # how long ArduCopter moves a pos+vel target on
+    # how long ArduCopter moves a pos+vel target on, and the jerk-limited stop after it
+    ("ardupilot", {"GUID_TIMEOUT": 2.0}, 2.0 + AP_STOP_LAG_S),
     ("px4", {"MPC_XY_P": 0.5}, 2.0),               # PX4 settles v / MPC_XY_P past its last target
 ])
 async def test_the_pace_reads_what_a_velocity_target_commits_the_vehicle_to(dialect, params, commit_s):

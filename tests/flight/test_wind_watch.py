@@ -58,6 +58,23 @@ def test_calm_says_nothing():
     assert verdicts == [] and worst < 0.05
 
 
+def test_a_calm_fast_flight_is_not_a_strong_wind():
+    """Calm, 10 m/s north: the drag and the acceleration lean a fitted ArduCopter ~29°, at its limit
+    but making way — neither strong wind (judged near rest) nor overpowered (it progresses)."""
+    motion = motion_for("ardupilot", {"WPNAV_SPEED": 1000.0}, None, DT)
+    watch = WindWatch(WindWatchConfig(tilt_limit_rad=math.radians(30.0)))
+    n = e = vn = ve = 0.0
+    worst = 0.0
+    for k in range(int(20.0 / DT)):
+        tgt = HorizontalTarget(n, e, 10.0, 0.0, velocity_only=True)
+        n, e, vn, ve = motion.step(tgt, n, e, vn, ve)
+        worst = max(worst, motion.tilt_rad)
+        v = watch.update(k * DT, motion.tilt_rad, np.array([vn, ve]), np.array([n, e]), np.array([n + 50.0, e]),
+                         motion.airframe.tilt_ne_rad)
+        assert v is None, v
+    assert worst > 0.7 * math.radians(30.0)  # it did lean as much as a strong wind asks
+
+
 def test_an_overshoot_upwind_is_not_a_drift():
     """At the limit and moving away from its target — but upwind of its hover lean: momentum."""
     watch = WindWatch(WindWatchConfig(tilt_limit_rad=math.radians(30.0)))

@@ -36,6 +36,11 @@ def speedup(dialect: str) -> float:
     return PX4_SPEEDUP if dialect == "px4" else SPEEDUP
 MARGIN_M = 2.0
 KEY = bytes(range(1, 33))
+#: How far from the point it was told to land on a vehicle touches down (m, truth). PX4's estimate
+#: drifts and its held point wanders (0.2 m, 0.25 m per axis, as SIH's did): on SITL 7 of 9 PX4
+#: touchdowns were within 1 m and the others 1.00 and 1.15 m (docs/benchmarks.md); the mock's PX4
+#: LAND holds where its smoothed stop ended, which put one RTL touchdown 1.25 m off.
+TOUCHDOWN_BOUND_M = {"ardupilot": 1.0, "px4": 1.5}
 
 
 def mission_cfg(dialect: str = "ardupilot", **kw) -> MissionConfig:
@@ -99,10 +104,8 @@ async def test_fly_map1_to_the_goal_and_land(map1, dialect, tmp_path):
     # the companion's figure is its estimate's: the truth is no nearer than it less the vehicle's stated error
     assert sm["clearance_error_m"] > 0
     assert raw_distance_m(res.track_ne, map1, res.home) >= sm["min_clearance_bound_m"] - 0.01
-    # it lands where told: held over the goal until stopped, then LAND (the vehicle's truth). PX4's
-    # estimate drifts and its held point wanders (0.2 m, 0.25 m per axis, as SIH's did): on SITL
-    # 7 of 9 PX4 touchdowns were within 1 m and the others 1.00 and 1.15 m (docs/benchmarks.md)
-    bound = 1.5 if dialect == "px4" else 1.0
+    # it lands where told: held over the goal until stopped, then LAND (the vehicle's truth)
+    bound = TOUCHDOWN_BOUND_M[dialect]
     assert touchdown_from(res, map1) <= bound
     assert sm["touchdown_offset_m"] <= bound
 
@@ -261,6 +264,10 @@ async def test_link_outage_with_abort_rule_holds_and_exits(map1):
     assert not res.flight.reached
     assert res.flight.exit_code == EXIT_LINK
     assert "abort" in res.flight.reason
+    # blind for 3 s, the vehicle flew on along its last target's velocity (GUID_TIMEOUT), then
+    # braked: what that committed it to was kept clear of the zones, so it stopped outside them
+    assert res.breaches == 0
+    assert raw_distance_m(res.track_ne, map1, res.home) >= MARGIN_M - FLIGHT_TRACKING_BUDGET_M
 
 
 @pytest.mark.parametrize("dialect", ["ardupilot", "px4"])

@@ -21,6 +21,7 @@ from companion.flight.failsafes import FailsafeConfig
 from companion.flight.mission import FLIGHT_TRACKING_BUDGET_M, MissionConfig
 from companion.geo.frames import LocalFrame
 from companion.planning.config import PlannerConfig
+from tests.integration.test_flights import TOUCHDOWN_BOUND_M
 
 pytestmark = [pytest.mark.timeout(120), pytest.mark.slow]
 
@@ -146,8 +147,8 @@ async def test_then_rtl_flies_home_around_the_zones(map1, dialect, map_name):
     assert res.flight.reason == "goal reached; returned home around the zones"
     assert res.breaches == 0
     # held over home until stopped, then LAND: it touches down there (the vehicle's frame is its home)
-    assert float(np.hypot(*res.track_ne[-1])) <= 1.0
-    assert res.flight.summary()["touchdown_offset_m"] <= 1.0
+    assert float(np.hypot(*res.track_ne[-1])) <= TOUCHDOWN_BOUND_M[dialect]
+    assert res.flight.summary()["touchdown_offset_m"] <= TOUCHDOWN_BOUND_M[dialect]
     # the truth track keeps out of the margin but for the tracking budget
     assert min_clearance_m(res.track_ne, raw_zones(path, res.home)) >= 2.0 - FLIGHT_TRACKING_BUDGET_M
 

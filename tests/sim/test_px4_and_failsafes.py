@@ -117,6 +117,26 @@ def test_ardupilot_velocity_target_times_out_position_target_holds(threaded_vehi
 
 
 @pytest.mark.timeout(60)
+def test_ardupilot_position_velocity_target_stops_advancing_after_guid_timeout(threaded_vehicle, client_factory):
+    """ModeGuided moves a position + velocity target on by its velocity, and zeroes the velocity
+    once no setpoint came for GUID_TIMEOUT: a stream that stops leaves the vehicle ~3 s of the
+    velocity past the last target, not flying on for ever."""
+    v = threaded_vehicle(dialect="ardupilot", speedup=5.0)
+    c = client_factory(v.listen_address[1])
+    _guided_airborne(v, c)
+    s0 = v.state
+    # one setpoint: here, moving 3 m/s north (type mask 3520: position + velocity)
+    c.m.mav.set_position_target_local_ned_send(0, 1, 1, MAV.MAV_FRAME_LOCAL_NED, 3520, s0.north_m, s0.east_m, -5.0,
+                                               3.0, 0, 0, 0, 0, 0, 0, 0)
+    v.wait_until_blocking(lambda s: s.vn > 2.5, 10)
+    s = v.wait_until_blocking(lambda s: abs(s.vn) < 0.02 and s.north_m > s0.north_m + 4.0, 20)
+    t0 = s.time_s
+    v.wait_until_blocking(lambda s: s.time_s > t0 + 3.0, 10)
+    moved = v.state.north_m - s0.north_m
+    assert 3.0 * 3.0 - 1.5 < moved < 3.0 * 3.0 + 2.0, moved  # GUID_TIMEOUT 3 s at 3 m/s, then held
+
+
+@pytest.mark.timeout(60)
 def test_ardupilot_gcs_failsafe_rtl(threaded_vehicle, client_factory):
     v = threaded_vehicle(dialect="ardupilot", speedup=5.0, params={"FS_GCS_ENABLE": 1, "FS_GCS_TIMEOUT": 2.0})
     c = client_factory(v.listen_address[1], source_system=255)
