@@ -132,7 +132,7 @@ class SetpointStreamer(VehicleCommands):
         self.link.send(msg)
         self.setpoints_sent += 1
         now = time.monotonic()
-        self.targets.sent(target_ne, now * self.time_scale)
+        self.targets.sent(target_ne, now * self.time_scale, vel)
         if self._stream_first_send is None:
             self._stream_first_send = now
         if self._gap_ref is not None:

@@ -114,6 +114,9 @@ class Vehicle(SetpointStreamer):
         await self.set_message_interval(mav2.MAVLINK_MSG_ID_LOCAL_POSITION_NED, interval_us, strict=True)
         for msg_id, us in (
             (mav2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, interval_us),
+            # the target the vehicle applies: it retires the ones sent before (target_ledger.py);
+            # ArduCopter sends none unless asked
+            (mav2.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED, interval_us),
             (mav2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 5e5),
             (mav2.MAVLINK_MSG_ID_HOME_POSITION, 1e6),
         ):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any
 
@@ -80,6 +81,20 @@ class ArduCopter(Autopilot):
         if pm.on_ground and not self._flying:
             return dyn.GoTo(pm.north_m, pm.east_m, 0.0)  # ArduPilot needs NAV_TAKEOFF first
         return None
+
+    def applied_target(self, t: float) -> Target | None:
+        """ModeGuided moves a position + velocity target on by its velocity every loop
+        (``input_pos_vel_accel`` updates ``guided_pos_target_cm``) until GUID_TIMEOUT zeroes the
+        velocity; POSITION_TARGET_LOCAL_NED reports that moving target, not the one received."""
+        tg = self._target
+        if tg is None or tg.kind != "pos" or tg.type_mask & 0b111000:
+            return tg
+        timeout = self.params.get("GUID_TIMEOUT", 3.0)
+        age = min(max(t - tg.t_s, 0.0), timeout)
+        stale = t - tg.t_s > timeout
+        return dataclasses.replace(tg, n=tg.n + tg.vn * age, e=tg.e + tg.ve * age, d=tg.d + tg.vd * age,
+                                   vn=0.0 if stale else tg.vn, ve=0.0 if stale else tg.ve,
+                                   vd=0.0 if stale else tg.vd)
 
     def _velocity_timed_out(self, tg: Target, t: float) -> bool:
         return t - tg.t_s > self.params.get("GUID_TIMEOUT", 3.0)

@@ -117,9 +117,14 @@ class Autopilot:
             custom_mode=self.dialect.custom_mode(self._mode),
             intended_custom_mode=self.dialect.custom_mode(self.intended_mode()), armed=self._armed,
             armed_at_s=self._armed_at_s, gcs_failsafe=self.failsafe.gcs_failsafe, landed_state=self.landed_state(),
-            fence_action=self.fence_action(), target=self._target, hold_point=self._hold_point,
+            fence_action=self.fence_action(), target=self.applied_target(self.host.time_s), hold_point=self._hold_point,
             takeoff_alt_m=self._takeoff_alt_m, mission_seq=min(self.navigator.index, max(len(items) - 1, 0)),
             mission_count=len(items), last_event_sequence=self.last_event_sequence())
+
+    def applied_target(self, t: float) -> Target | None:
+        """The guided/offboard target as the autopilot applies it at ``t`` (what it reports in
+        POSITION_TARGET_LOCAL_NED): the one received, unless the dialect moves it on."""
+        return self._target
 
     def intended_mode(self) -> str:
         """The user's intended mode (PX4's CURRENT_MODE); the mode shown unless a failsafe will undo itself."""

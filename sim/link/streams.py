@@ -38,7 +38,11 @@ DEFAULT_RATES_HZ: dict[int, float] = {
 SENSOR_IDS = (M.MAVLINK_MSG_ID_OBSTACLE_DISTANCE, M.MAVLINK_MSG_ID_DISTANCE_SENSOR)
 # Crewed traffic (sim/world/traffic.py): one ADSB_VEHICLE per present aircraft; rate VehicleConfig.traffic_rate_hz.
 TRAFFIC_IDS = (M.MAVLINK_MSG_ID_ADSB_VEHICLE,)
-NOT_STREAMED_BY = {"ardupilot": M.MAVLINK_MSG_ID_ESTIMATOR_STATUS, "px4": M.MAVLINK_MSG_ID_EKF_STATUS_REPORT}
+#: Off until asked for. ArduCopter SITL sent no POSITION_TARGET_LOCAL_NED in a whole guided flight on
+#: a port where the companion asked for others (SET_MESSAGE_INTERVAL turns it on); PX4 streams it.
+NOT_STREAMED_BY: dict[str, tuple[int, ...]] = {
+    "ardupilot": (M.MAVLINK_MSG_ID_ESTIMATOR_STATUS, M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED),
+    "px4": (M.MAVLINK_MSG_ID_EKF_STATUS_REPORT,)}
 ON_REQUEST_ONLY = (M.MAVLINK_MSG_ID_AUTOPILOT_VERSION,)
 
 # REQUEST_DATA_STREAM groups (ArduPilot's SRx_* mapping, simplified).
@@ -68,7 +72,8 @@ class StreamSchedule:
         for mid in TRAFFIC_IDS:  # ADSB_VEHICLE (VehicleConfig.traffic_rate_hz); unsupported without traffic
             self.defaults_hz[mid] = traffic_rate_hz
         self.intervals: dict[int, float | None] = {mid: 1.0 / hz for mid, hz in self.defaults_hz.items()}
-        self.intervals[NOT_STREAMED_BY[dialect_name]] = None
+        for mid in NOT_STREAMED_BY[dialect_name]:
+            self.intervals[mid] = None
         for mid in unsupported_ids:
             self.intervals.pop(mid, None)
         self._next_due: dict[int, float] = {}

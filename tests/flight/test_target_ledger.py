@@ -45,3 +45,26 @@ def test_a_link_that_never_delivers_keeps_a_bounded_ledger():
     for i in range(MAX_PENDING + 10):
         led.sent(np.array([float(i), 0.0]), float(i))
     assert len(led.pending(0.0)) == MAX_PENDING and led.dropped == 10
+
+
+def test_a_position_velocity_target_is_matched_where_the_vehicle_moved_it_on():
+    """ArduCopter reports a pos+vel target advanced by its velocity (guided_pos_target_cm): the
+    report 0.4 m on at 4 m/s, 0.1 s after sending, retires the targets before it."""
+    led = TargetLedger(advance_s=3.0)
+    v = np.array([4.0, 0.0])
+    for i in range(5):
+        led.sent(np.array([0.4 * i, 0.0]), 0.1 * i, v)
+    led.reported(np.array([0.4 * 4 + 0.4, 0.02]), 0.5)
+    assert led.pending(0.5).tolist() == [[1.6, 0.0]]
+    # a position-only target is matched only where it was sent
+    led2 = TargetLedger()
+    led2.sent(np.array([0.0, 0.0]), 0.0)
+    led2.sent(np.array([5.0, 0.0]), 1.0)
+    led2.reported(np.array([5.4, 0.0]), 1.1)
+    assert len(led2.pending(1.1)) == 2
+    # nor further on than its velocity could have moved it in the time it has been out
+    led3 = TargetLedger(advance_s=3.0)
+    led3.sent(np.array([0.0, 0.0]), 0.0, v)
+    led3.sent(np.array([0.5, 0.0]), 0.1, v)
+    led3.reported(np.array([8.0, 0.0]), 0.2)
+    assert len(led3.pending(0.2)) == 2

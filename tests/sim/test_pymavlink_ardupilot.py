@@ -39,6 +39,8 @@ def test_guided_flight_takeoff_goto_land(threaded_vehicle, client_factory):
     assert lp is not None and gp is not None
     assert abs(lp.x - 20) < 1.0 and abs(lp.z + 10) < 0.5
     assert abs(gp.lat / 1e7 - v.state.lat_deg) < 2e-5 and abs(gp.relative_alt / 1000 - 10) < 0.5
+    assert c.recv("POSITION_TARGET_LOCAL_NED", timeout_s=1.0) is None  # ArduCopter: only when asked for
+    assert c.command(MAV.MAV_CMD_SET_MESSAGE_INTERVAL, MAV.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED, 1e5) == 0
     pt = c.recv("POSITION_TARGET_LOCAL_NED")
     assert pt is not None and abs(pt.x - 20) < 1e-3 and pt.type_mask == 3576
     assert 20.0 < max(t[1] for t in v.track) < 20.8  # ArduCopter SITL overshot a 20 m step by 0.58 m
