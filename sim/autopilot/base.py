@@ -121,11 +121,6 @@ class Autopilot:
             takeoff_alt_m=self._takeoff_alt_m, mission_seq=min(self.navigator.index, max(len(items) - 1, 0)),
             mission_count=len(items), last_event_sequence=self.last_event_sequence())
 
-    def applied_target(self, t: float) -> Target | None:
-        """The guided/offboard target as the autopilot applies it at ``t`` (what it reports in
-        POSITION_TARGET_LOCAL_NED): the one received, unless the dialect moves it on."""
-        return self._target
-
     def intended_mode(self) -> str:
         """The user's intended mode (PX4's CURRENT_MODE); the mode shown unless a failsafe will undo itself."""
         return self._mode
@@ -339,8 +334,7 @@ class Autopilot:
             if self._velocity_timed_out(tg, t):
                 return dyn.Velocity(0.0, 0.0, 0.0, yaw)
             return dyn.Velocity(tg.vn, tg.ve, tg.vd, yaw)
-        # The position controller acts on the EKF's estimate, not the truth: during a GPS glitch the
-        # estimate is off by the glitch, and the vehicle flies so that the *estimate* reaches the target.
+        # The position controller acts on the EKF's estimate: during a GPS glitch it flies the *estimate* to the target.
         dn, de = self.faults.gps_offset_ne_m(t)
         ff = 0.0 if tg.type_mask & 0b111000 else 1.0  # a position + velocity setpoint: velocity feed-forward
         return dyn.GoTo(tg.n - dn, tg.e - de, tg.d, yaw, vn_ff_mps=tg.vn * ff, ve_ff_mps=tg.ve * ff, t_set_s=tg.t_s,
@@ -475,6 +469,7 @@ class Autopilot:
     def _speed_override_applies(self) -> bool: return True
     def _guided_on_ground(self, pm: dyn.PointMass) -> dyn.Command | None: return None
     def _velocity_timed_out(self, tg: Target, t: float) -> bool: return False
+    def applied_target(self, t: float) -> Target | None: return self._target  # as reported (ArduPilot moves it on)
     def dialect_failsafes(self, t: float) -> None: pass
     def gcs_loss_params(self) -> tuple[int, float]: raise NotImplementedError
     def report_gcs_failsafe(self) -> None: raise NotImplementedError
