@@ -264,6 +264,8 @@ class MissionRunner(PlanLoop):
         alt0 = self.leg_alts_m[0] if len(self.legs) else cfg.alt_m
         if self.sensing is not None:
             await self._request_sensor_streams()
+        if self.feed is not None:
+            await self._request_feed_streams()
         self._event("takeoff", alt_m=alt0)
         await v.takeoff(alt0, cfg.takeoff_timeout_s)
         self.watch.expect_guided()

@@ -111,6 +111,14 @@ class PlanLoop(Cruising):
             vehicle.attach_sensors(self.sensing.pose, self.sensing.on_message, cfg.sensors.components)
             self.result.sensing = True
 
+    async def _request_feed_streams(self) -> None:
+        """Ask for ADS-B (the crewed traffic the feed flies around): ArduPilot forwards
+        ADSB_VEHICLE only when asked (SRn_ADSB defaults to 0); a vehicle with no receiver may
+        refuse, which is no fault (logged)."""
+        from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+        await self.vehicle.set_message_interval(mav2.MAVLINK_MSG_ID_ADSB_VEHICLE, 5e5, optional=True)
+
     async def _request_sensor_streams(self) -> None:
         """Ask for ATTITUDE and the proximity readings at the setpoint rate: ArduPilot sends its
         proximity sectors as DISTANCE_SENSOR in its EXTRA3 group, often slower than the stale

@@ -112,13 +112,15 @@ class Vehicle(SetpointStreamer):
         interval_us = 1e6 / rate_hz
         # The first command doubles as a check that the vehicle listens to us at all.
         await self.set_message_interval(mav2.MAVLINK_MSG_ID_LOCAL_POSITION_NED, interval_us, strict=True)
+        # Everything the companion reads, asked for by name: ArduCopter's SRn_* rates default to 0
+        # (a port streams only its heartbeat until asked) and PX4's onboard mode leaves some out.
         for msg_id, us in (
             (mav2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, interval_us),
-            # the target the vehicle applies: it retires the ones sent before (target_ledger.py);
-            # ArduCopter sends none unless asked
+            # the target the vehicle applies: it retires the ones sent before (target_ledger.py)
             (mav2.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED, interval_us),
             (mav2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 5e5),
             (mav2.MAVLINK_MSG_ID_HOME_POSITION, 1e6),
+            *self._health_streams(),
         ):
             await self.set_message_interval(msg_id, us)
         for msg_id in (mav2.MAVLINK_MSG_ID_HOME_POSITION, mav2.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN):
@@ -141,7 +143,16 @@ class Vehicle(SetpointStreamer):
             pass
         self._choose_origin()
 
+    def _health_streams(self) -> tuple[tuple[int, float], ...]:
+        """The messages the position trust, the fence watch and the sensed world read (interval µs):
+        SYS_STATUS, GPS_RAW_INT, the estimator's report (EKF_STATUS_REPORT / ESTIMATOR_STATUS) and,
+        on ArduPilot, FENCE_STATUS (PX4 has none; it reports a breach as an event)."""
+        own = ((mav2.MAVLINK_MSG_ID_ESTIMATOR_STATUS, 5e5),) if self.dialect.is_px4 else \
+            ((mav2.MAVLINK_MSG_ID_EKF_STATUS_REPORT, 5e5), (mav2.MAVLINK_MSG_ID_FENCE_STATUS, 1e6))
+        return ((mav2.MAVLINK_MSG_ID_SYS_STATUS, 1e6), (mav2.MAVLINK_MSG_ID_GPS_RAW_INT, 5e5), *own)
+
     # ------------------------------------------------------------------ flight phases
+
     async def takeoff(self, alt_m: float, timeout_s: float = 60.0) -> None:
         """Arm and climb to ``alt_m`` above home in the guided mode, holding the current position.
 

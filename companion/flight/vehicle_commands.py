@@ -121,11 +121,14 @@ class VehicleCommands(VehicleTelemetry):
         exc.args = (str(exc) + hint,)
         raise exc
 
-    async def set_message_interval(self, msg_id: int, interval_us: float, strict: bool = False) -> None:
+    async def set_message_interval(self, msg_id: int, interval_us: float, strict: bool = False,
+                                   optional: bool = False) -> None:
+        """SET_MESSAGE_INTERVAL; a refusal is logged (as a warning unless the stream is ``optional``,
+        e.g. ADS-B on a vehicle without a receiver), a silence raises only when ``strict``."""
         try:
             await self.command(mav2.MAV_CMD_SET_MESSAGE_INTERVAL, float(msg_id), float(interval_us))
         except CommandRejected as exc:
-            log.warning("stream rate for message %d not set: %s", msg_id, exc)
+            (log.info if optional else log.warning)("stream rate for message %d not set: %s", msg_id, exc)
         except CommandTimeout:
             if strict:
                 raise

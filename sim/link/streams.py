@@ -44,20 +44,26 @@ NOT_STREAMED_BY: dict[str, tuple[int, ...]] = {
     "ardupilot": (M.MAVLINK_MSG_ID_ESTIMATOR_STATUS, M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED),
     "px4": (M.MAVLINK_MSG_ID_EKF_STATUS_REPORT,)}
 ON_REQUEST_ONLY = (M.MAVLINK_MSG_ID_AUTOPILOT_VERSION,)
+#: Dialects whose default stream rates are all 0: ArduCopter (AP_MAV_DEFAULT_STREAM_RATE_* in
+#: libraries/GCS_MAVLink/GCS_MAVLink_Parameters.cpp are 0 for Copter; on SITL a companion's port
+#: got only what it asked for). The rates above are then what a client that asks gets by default.
+QUIET_UNTIL_ASKED = frozenset({"ardupilot"})
 
-# REQUEST_DATA_STREAM groups (ArduPilot's SRx_* mapping, simplified).
+# REQUEST_DATA_STREAM groups: ArduPilot's SRx_* groups as in libraries/GCS_MAVLink/
+# GCS_MAVLink_Parameters.cpp (STREAM_*_msgs), for the messages the mock sends. HOME_POSITION,
+# GPS_GLOBAL_ORIGIN, EXTENDED_SYS_STATE and POSITION_TARGET_LOCAL_NED are in no group: asked for
+# one by one (SET_MESSAGE_INTERVAL, REQUEST_MESSAGE), as is ADSB_VEHICLE (SRx_ADSB has no
+# MAV_DATA_STREAM id).
 DATA_STREAMS: dict[int, tuple[int, ...]] = {
     M.MAV_DATA_STREAM_RAW_SENSORS: (),
-    M.MAV_DATA_STREAM_EXTENDED_STATUS: (M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_GPS_RAW_INT,
-                                         M.MAVLINK_MSG_ID_FENCE_STATUS, M.MAVLINK_MSG_ID_MISSION_CURRENT,
-                                         M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED,
-                                         M.MAVLINK_MSG_ID_EKF_STATUS_REPORT),
+    M.MAV_DATA_STREAM_EXTENDED_STATUS: (M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_MISSION_CURRENT,
+                                         M.MAVLINK_MSG_ID_GPS_RAW_INT, M.MAVLINK_MSG_ID_FENCE_STATUS),
     M.MAV_DATA_STREAM_RC_CHANNELS: (),
     M.MAV_DATA_STREAM_POSITION: (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED),
     M.MAV_DATA_STREAM_EXTRA1: (M.MAVLINK_MSG_ID_ATTITUDE,),
     M.MAV_DATA_STREAM_EXTRA2: (M.MAVLINK_MSG_ID_VFR_HUD,),
-    M.MAV_DATA_STREAM_EXTRA3: (M.MAVLINK_MSG_ID_BATTERY_STATUS, M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
-                                M.MAVLINK_MSG_ID_HOME_POSITION, M.MAVLINK_MSG_ID_SYSTEM_TIME),
+    M.MAV_DATA_STREAM_EXTRA3: (M.MAVLINK_MSG_ID_DISTANCE_SENSOR, M.MAVLINK_MSG_ID_SYSTEM_TIME,
+                                M.MAVLINK_MSG_ID_BATTERY_STATUS, M.MAVLINK_MSG_ID_EKF_STATUS_REPORT),
 }
 
 
@@ -74,6 +80,12 @@ class StreamSchedule:
         self.intervals: dict[int, float | None] = {mid: 1.0 / hz for mid, hz in self.defaults_hz.items()}
         for mid in NOT_STREAMED_BY[dialect_name]:
             self.intervals[mid] = None
+        if dialect_name in QUIET_UNTIL_ASKED:
+            # every SRn_* group defaults to 0 on ArduCopter: a port streams nothing but its heartbeat
+            # until a client asks (SET_MESSAGE_INTERVAL, REQUEST_DATA_STREAM, as every GCS does)
+            for mid in self.intervals:
+                if mid != M.MAVLINK_MSG_ID_HEARTBEAT:
+                    self.intervals[mid] = None
         for mid in unsupported_ids:
             self.intervals.pop(mid, None)
         self._next_due: dict[int, float] = {}

@@ -146,7 +146,10 @@ async def _sys_status(tmp_path: Path, home_ne: np.ndarray | None, with_fences: b
                         listen=("127.0.0.1", 0), out=None, fences_path=fences)
     async with MockVehicle(cfg) as v:
         async with open_link(LinkConfig(url=f"udpout:127.0.0.1:{v.listen_address[1]}")) as link:
-            await link.wait_target(10)
+            sysid, compid = await link.wait_target(10)
+            # ArduPilot streams nothing until asked (SRn_* default 0): SYS_STATUS at 1 Hz
+            link.send(mav2.MAVLink_command_long_message(sysid, compid, mav2.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                                                        mav2.MAVLINK_MSG_ID_SYS_STATUS, 1e6, 0, 0, 0, 0, 0))
             await link.recv_match("SYS_STATUS", timeout_s=10)  # the fence monitor has run by the next one
             return await link.recv_match("SYS_STATUS", timeout_s=10)
 

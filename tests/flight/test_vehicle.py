@@ -165,3 +165,32 @@ def test_stuck_detector_measures_progress_afresh_when_the_route_changes():
     d.route_changed()  # the infeasible count is kept: a world that changes does not hide it
     t[0] = 22
     assert "no feasible step" in d.stuck_reason()
+
+
+@pytest.mark.parametrize("dialect", ["ardupilot", "px4"])
+async def test_the_companion_asks_for_every_message_it_reads(dialect):
+    """ArduCopter streams nothing until asked (SRn_* default 0, as the mock now does): after
+    wait_ready the position trust has the GPS fix (GPS_RAW_INT) and the EKF/estimator report, the
+    fence watch its FENCE_STATUS (ArduPilot only), and the target ledger the vehicle's reports."""
+    from companion.mavlink.link import LinkConfig, open_link
+    from sim import MockVehicle, VehicleConfig
+
+    vc = VehicleConfig(dialect=dialect, home=(47.3977, 8.5456, 488.0, 0.0), speedup=10.0, listen=("127.0.0.1", 0))
+    async with MockVehicle(vc) as mock:
+        async with open_link(LinkConfig(url=f"udpout:127.0.0.1:{mock.listen_address[1]}")) as link:
+            seen: set[str] = set()
+            remove = link.add_listener(lambda m: seen.add(m.get_type()))
+            v = Vehicle(link)
+            try:
+                await v.wait_ready(10)
+                want = {"SYS_STATUS", "GPS_RAW_INT", "EXTENDED_SYS_STATE", "LOCAL_POSITION_NED"}
+                want |= {"ESTIMATOR_STATUS"} if dialect == "px4" else {"EKF_STATUS_REPORT", "FENCE_STATUS"}
+                async with asyncio.timeout(10):
+                    while not want <= seen:
+                        await asyncio.sleep(0.05)
+                assert v.trust.fix_type is not None and v.trust.fix_type >= 3
+                if dialect == "ardupilot":
+                    assert v.state.fence_breaches == 0
+            finally:
+                remove()
+                v.close()

@@ -23,12 +23,22 @@ class Client:
     """A pymavlink (mavutil) GCS talking to a vehicle at `port` with udpout, sysid 255."""
 
     def __init__(self, port: int, host: str = "127.0.0.1", source_system: int = 255, source_component: int = 190,
-                 **kwargs: Any):
+                 streams: bool = True, **kwargs: Any):
         self.m = mavutil.mavlink_connection(f"udpout:{host}:{port}", source_system=source_system,
                                             source_component=source_component, **kwargs)
         self.heartbeat()
         # mavutil sends MAVLink 1 until it hears MAVLink 2 (extensions such as mission_type would be lost)
-        self.wait_heartbeat(5.0)
+        hb = self.wait_heartbeat(5.0)
+        if streams and hb is not None and hb.autopilot == mavutil.mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA:
+            self.ask_for_streams(hb.get_srcSystem(), hb.get_srcComponent())
+
+    def ask_for_streams(self, sysid: int, compid: int) -> None:
+        """What a GCS does on connecting to ArduPilot, whose ports stream nothing until asked
+        (SRn_* default 0): every group at 10 Hz, and the state and home messages no group holds."""
+        mav = mavutil.mavlink
+        self.m.mav.request_data_stream_send(sysid, compid, mav.MAV_DATA_STREAM_ALL, 10, 1)
+        for mid, us in ((mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 5e5), (mav.MAVLINK_MSG_ID_HOME_POSITION, 2e6)):
+            self.m.mav.command_long_send(sysid, compid, mav.MAV_CMD_SET_MESSAGE_INTERVAL, 0, mid, us, 0, 0, 0, 0, 0)
 
     def heartbeat(self) -> None:
         self._last_hb = time.monotonic()

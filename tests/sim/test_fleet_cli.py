@@ -33,6 +33,13 @@ def _traffic_file(tmp_path: Path, obj: object | None = None) -> str:
 
 
 @pytest.mark.timeout(60)
+def _ask_for_adsb(m, sysid: int) -> None:
+    """ArduPilot forwards ADS-B only when asked (SRn_ADSB defaults to 0): the default rate, please."""
+    mav = mavutil.mavlink
+    m.mav.command_long_send(sysid, 1, mav.MAV_CMD_SET_MESSAGE_INTERVAL, 0, mav.MAVLINK_MSG_ID_ADSB_VEHICLE, 0,
+                            0, 0, 0, 0, 0)
+
+
 def test_three_vehicles_print_one_line_each_and_stop_cleanly_on_sigint(tmp_path):
     log = tmp_path / "fleet.jsonl"
     env = dict(os.environ, PYTHONPATH=str(ROOT), PYTHONUNBUFFERED="1")
@@ -50,6 +57,7 @@ def test_three_vehicles_print_one_line_each_and_stop_cleanly_on_sigint(tmp_path)
             m.mav.heartbeat_send(6, 8, 0, 0, 0)
             hb = m.recv_match(type="HEARTBEAT", blocking=True, timeout=5)
             assert hb is not None and hb.get_srcSystem() == 3
+            _ask_for_adsb(m, 3)
             adsb = m.recv_match(type="ADSB_VEHICLE", blocking=True, timeout=5)
             assert adsb is not None and adsb.ICAO_address == 0xC0FFEE and adsb.callsign == "D-EABC  "
         finally:
@@ -78,6 +86,8 @@ def test_one_vehicle_keeps_todays_start_line_and_publishes_traffic(tmp_path):
         m = mavutil.mavlink_connection(f"udpout:{host}:{port}", source_system=255)
         try:
             m.mav.heartbeat_send(6, 8, 0, 0, 0)
+            assert m.recv_match(type="HEARTBEAT", blocking=True, timeout=5) is not None
+            _ask_for_adsb(m, 1)
             adsb = m.recv_match(type="ADSB_VEHICLE", blocking=True, timeout=5)
             assert adsb is not None and adsb.ICAO_address == 0xC0FFEE and adsb.get_srcSystem() == 1
         finally:

@@ -32,6 +32,23 @@ async def _until(fn, timeout_s: float = 20.0, poll_s: float = 0.1):
             await asyncio.sleep(poll_s)
 
 
+def _ask_for_streams_like_mavproxy(port: int) -> None:
+    """REQUEST_DATA_STREAM for every group at 4 Hz (MAVProxy's default streamrate) and the
+    messages no group holds, from a second ground station on the vehicle's port."""
+    from pymavlink import mavutil
+    mav = mavutil.mavlink
+    gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=254)
+    try:
+        gcs.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        assert gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=5) is not None
+        gcs.mav.request_data_stream_send(1, 1, mav.MAV_DATA_STREAM_ALL, 4, 1)
+        for mid, us in ((mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 5e5), (mav.MAVLINK_MSG_ID_HOME_POSITION, 1e6)):
+            gcs.mav.command_long_send(1, 1, mav.MAV_CMD_SET_MESSAGE_INTERVAL, 0, mid, us, 0, 0, 0, 0, 0)
+        assert gcs.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=5) is not None
+    finally:
+        gcs.close()
+
+
 async def _connect(m: Mavsdk, port: int):
     await m.add_any_connection(f"udpout://127.0.0.1:{port}")
     system = await m.first_autopilot(timeout_s=10.0)
@@ -45,6 +62,9 @@ async def test_mavsdk_px4_offboard_flight_and_geofence():
     async with MockVehicle(cfg) as v, Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION)) as m:
         system = await _connect(m, v.listen_address[1])
         tel, action, off, param = TelemetryAsync(system), ActionAsync(system), OffboardAsync(system), ParamAsync(system)
+        # ArduPilot streams nothing until asked (SRn_* default 0); MAVSDK asks only for what an app
+        # sets a rate for, so beside it a ground station asks for the groups, as MAVProxy does
+        await asyncio.to_thread(_ask_for_streams_like_mavproxy, v.listen_address[1])
         await _until(tel.health_all_ok)
         allp = await asyncio.wait_for(param.get_all_params(), 15)
         names = {p.name for p in allp.float_params} | {p.name for p in allp.int_params}
@@ -123,6 +143,9 @@ async def test_mavsdk_ardupilot_guided_flight():
     async with MockVehicle(cfg) as v, Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION)) as m:
         system = await _connect(m, v.listen_address[1])
         tel, action, off, param = TelemetryAsync(system), ActionAsync(system), OffboardAsync(system), ParamAsync(system)
+        # ArduPilot streams nothing until asked (SRn_* default 0); MAVSDK asks only for what an app
+        # sets a rate for, so beside it a ground station asks for the groups, as MAVProxy does
+        await asyncio.to_thread(_ask_for_streams_like_mavproxy, v.listen_address[1])
         await _until(tel.health_all_ok)
         allp = await asyncio.wait_for(param.get_all_params(), 15)
         assert any(p.name == "WPNAV_SPEED" for p in allp.float_params)

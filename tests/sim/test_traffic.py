@@ -141,6 +141,8 @@ def _passing_traffic() -> TrafficSet:
 def test_vehicle_publishes_adsb_vehicle_and_keeps_the_truth(threaded_vehicle, client_factory):
     v = threaded_vehicle(dialect="ardupilot", speedup=10.0, home=HOME, ideal=True, traffic=_passing_traffic())
     c = client_factory(v.listen_address[1])
+    # ArduPilot forwards ADS-B only when asked (SRn_ADSB defaults to 0): at the receiver's rate
+    assert c.command(MAV.MAV_CMD_SET_MESSAGE_INTERVAL, MAV.MAVLINK_MSG_ID_ADSB_VEHICLE, 0) == 0
     got: dict[int, object] = {}
     while len(got) < 2:
         m = c.recv("ADSB_VEHICLE", 5.0)
@@ -180,6 +182,10 @@ def test_no_traffic_no_adsb_and_infinite_distance(threaded_vehicle, client_facto
 def test_traffic_goes_through_the_stream_schedule(threaded_vehicle, client_factory):
     v = threaded_vehicle(dialect="ardupilot", speedup=5.0, traffic=_passing_traffic(), traffic_rate_hz=4.0)
     c = client_factory(v.listen_address[1])
+    assert c.command(MAV.MAV_CMD_GET_MESSAGE_INTERVAL, MAV.MAVLINK_MSG_ID_ADSB_VEHICLE) == 0
+    mi = c.recv("MESSAGE_INTERVAL", 2.0, cond=lambda m: m.message_id == MAV.MAVLINK_MSG_ID_ADSB_VEHICLE)
+    assert mi is not None and mi.interval_us == -1  # ArduPilot: SRn_ADSB 0, off until asked
+    assert c.command(MAV.MAV_CMD_SET_MESSAGE_INTERVAL, MAV.MAVLINK_MSG_ID_ADSB_VEHICLE, 0) == 0  # the default rate
     assert c.command(MAV.MAV_CMD_GET_MESSAGE_INTERVAL, MAV.MAVLINK_MSG_ID_ADSB_VEHICLE) == 0
     mi = c.recv("MESSAGE_INTERVAL", 2.0, cond=lambda m: m.message_id == MAV.MAVLINK_MSG_ID_ADSB_VEHICLE)
     assert mi is not None and mi.interval_us == 250_000
