@@ -127,6 +127,8 @@ class ParamStore:
                 is_int = value.is_integer() and abs(value) < 2**31
                 self._params[name] = Param(name, value, MAV_PARAM_TYPE_INT32 if is_int else MAV_PARAM_TYPE_REAL32)
         self._names = list(self._params)
+        #: counts the changes (set): a reader that derives from the values re-derives only then
+        self.generation = 0
 
     def __len__(self) -> int:
         return len(self._names)
@@ -150,6 +152,7 @@ class ParamStore:
         if not math.isfinite(value):
             return p
         p.value = float(int(value)) if p.is_int else _f32(value)
+        self.generation += 1
         return p
 
     def check(self, p: Param, value: float) -> str | None:

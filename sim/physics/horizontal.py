@@ -47,11 +47,16 @@ class HorizontalMotion:
         self._flying = False
         self.limited = False
         self._gains_from = gains_from
+        self._params_seen: int | None = None  # the parameter store's generation the gains are of
 
     def retune(self, params: ParamReader) -> None:
         """Take the autopilot's current parameters (a changed WPNAV_SPEED, MPC_XY_VEL_MAX …)."""
         if self._gains_from is None:
             return
+        generation = getattr(params, "generation", None)  # the mock's store counts its changes
+        if generation is not None and generation == self._params_seen:
+            return
+        self._params_seen = generation
         gains = self._gains_from(params)
         if gains != self.controller.gains:
             self.controller.gains = gains

@@ -42,6 +42,12 @@ class ParamReader(Protocol):
     def get(self, name: str, default: float, /) -> float: ...
 
 
+def param_or(params: ParamReader, name: str, default: float) -> float:
+    """``params[name]``, or ``default`` when it is missing or not a finite number."""
+    value = float(params.get(name, math.nan))
+    return value if math.isfinite(value) else default
+
+
 @dataclass(frozen=True, slots=True)
 class HorizontalTarget:
     """A horizontal position target (NE m) with an optional velocity feed-forward (NE m/s).
@@ -123,8 +129,7 @@ class ArduCopterGains:
         d = cls()
 
         def get(name: str, default: float, scale: float = 1.0) -> float:
-            value = float(params.get(name, math.nan))
-            return (value if math.isfinite(value) else default) * scale
+            return param_or(params, name, default) * scale
 
         angle = get("ANGLE_MAX", math.degrees(d.angle_max_rad) * 100.0) / 100.0
         psc_angle = get("PSC_ANGLE_MAX", 0.0)
@@ -223,8 +228,7 @@ class PX4Gains:
         d = cls()
 
         def get(name: str, default: float) -> float:
-            value = float(params.get(name, math.nan))
-            return value if math.isfinite(value) else default
+            return param_or(params, name, default)
 
         return cls(vel_max_mps=max(0.2, get("MPC_XY_VEL_MAX", d.vel_max_mps)), pos_p=get("MPC_XY_P", d.pos_p),
                    vel_p=get("MPC_XY_VEL_P_ACC", d.vel_p), vel_i=get("MPC_XY_VEL_I_ACC", d.vel_i),

@@ -91,3 +91,27 @@ def test_a_calm_replay_of_the_wind_trace_is_not_the_recording() -> None:
     trace = load_trace(TRACES / "arducopter" / "wind8_carrot_L_05mps.jsonl")
     rms, _ = errors(trace.positions, replay(trace, wind=WindConfig(0.0, 0.0)))
     assert rms > WIND_POSITION_TOL_M[0]
+
+
+def test_a_changed_parameter_retunes_the_motion_and_only_a_change_does():
+    """The autopilot's parameters are read back into the controller's gains when the store says
+    they changed (its generation), not re-derived every physics step."""
+    from sim.autopilot.params import ARDUPILOT_DEFAULTS, ParamStore
+    from sim.physics.horizontal import motion_for
+
+    class Counting(ParamStore):
+        reads = 0
+
+        def get(self, name, default=None):
+            self.reads += 1
+            return super().get(name, default)
+
+    store = Counting(ARDUPILOT_DEFAULTS, bytewise=False)
+    motion = motion_for("ardupilot", store, None, 0.01)
+    motion.retune(store)
+    before, reads = motion.controller.gains, store.reads
+    motion.retune(store)
+    assert store.reads == reads and motion.controller.gains is before
+    store.set("WPNAV_SPEED", 1000.0)
+    motion.retune(store)
+    assert store.reads > reads and motion.controller.gains.speed_mps == 10.0
