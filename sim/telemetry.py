@@ -306,6 +306,8 @@ def gen_gps_global_origin(v: TelemetrySource) -> Any:
 
 
 def gen_fence_status(v: TelemetrySource) -> Any:
+    if not v.autopilot_status().fence_enabled:
+        return None  # GCS_MAVLINK::send_fence_status: nothing while the fence is disabled
     f = v.fence
     t = f.last_breach_time_s
     return v.mav.fence_status_encode(1 if f.breached else 0, min(f.breach_count, 65535),

@@ -119,7 +119,8 @@ class Autopilot:
             armed_at_s=self._armed_at_s, gcs_failsafe=self.failsafe.gcs_failsafe, landed_state=self.landed_state(),
             fence_action=self.fence_action(), target=self.applied_target(self.host.time_s), hold_point=self._hold_point,
             takeoff_alt_m=self._takeoff_alt_m, mission_seq=min(self.navigator.index, max(len(items) - 1, 0)),
-            mission_count=len(items), last_event_sequence=self.last_event_sequence())
+            mission_count=len(items), last_event_sequence=self.last_event_sequence(),
+            fence_enabled=bool(self.params.get("FENCE_ENABLE", 0)))
 
     def intended_mode(self) -> str:
         """The user's intended mode (PX4's CURRENT_MODE); the mode shown unless a failsafe will undo itself."""
@@ -363,9 +364,7 @@ class Autopilot:
     # ---------------------------------------------------------------------------------------
     # failsafes
 
-    def fence_action(self) -> int:
-        """The configured fence action (0 = none)."""
-        raise NotImplementedError
+    def fence_action(self) -> int: raise NotImplementedError  # the configured fence action (0 = none)
 
     def failsafes(self, t: float) -> None:
         """All failsafes for the physics step at simulated time t (sim/autopilot/failsafes.py)."""

@@ -74,3 +74,4 @@ class AutopilotStatus:
     mission_seq: int
     mission_count: int
     last_event_sequence: int
+    fence_enabled: bool = False   # FENCE_ENABLE (ArduPilot): FENCE_STATUS is sent only then

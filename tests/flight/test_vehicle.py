@@ -171,11 +171,13 @@ def test_stuck_detector_measures_progress_afresh_when_the_route_changes():
 async def test_the_companion_asks_for_every_message_it_reads(dialect):
     """ArduCopter streams nothing until asked (SRn_* default 0, as the mock now does): after
     wait_ready the position trust has the GPS fix (GPS_RAW_INT) and the EKF/estimator report, the
-    fence watch its FENCE_STATUS (ArduPilot only), and the target ledger the vehicle's reports."""
+    fence watch its FENCE_STATUS (ArduPilot, fence enabled)."""
     from companion.mavlink.link import LinkConfig, open_link
     from sim import MockVehicle, VehicleConfig
 
-    vc = VehicleConfig(dialect=dialect, home=(47.3977, 8.5456, 488.0, 0.0), speedup=10.0, listen=("127.0.0.1", 0))
+    # FENCE_STATUS comes only while the fence is enabled (GCS_MAVLINK::send_fence_status)
+    vc = VehicleConfig(dialect=dialect, home=(47.3977, 8.5456, 488.0, 0.0), speedup=10.0, listen=("127.0.0.1", 0),
+                       params={"FENCE_ENABLE": 1} if dialect == "ardupilot" else {})
     async with MockVehicle(vc) as mock:
         async with open_link(LinkConfig(url=f"udpout:127.0.0.1:{mock.listen_address[1]}")) as link:
             seen: set[str] = set()

@@ -36,8 +36,9 @@ def _fly_north(v, c, north_m, alt=5.0):
 @pytest.mark.timeout(60)
 def test_flight_through_exclusion_zone_is_counted(threaded_vehicle, client_factory, tmp_path):
     log = tmp_path / "truth.jsonl"
+    # the fence enabled to report only (FENCE_ACTION 0): ArduPilot sends FENCE_STATUS only while enabled
     v = threaded_vehicle(dialect="ardupilot", speedup=8.0, fences_path=_scenario(tmp_path, [[10, -5, 20, 5]]),
-                         log_path=str(log))
+                         log_path=str(log), params={"FENCE_ENABLE": 1, "FENCE_ACTION": 0})
     c = client_factory(v.listen_address[1])
     _fly_north(v, c, 30.0)
     v.wait_until_blocking(lambda s: s.north_m > 29.5, 30)
@@ -215,3 +216,14 @@ def test_pymavlink_udpin_on_the_out_port_like_sitl(threaded_vehicle):
         assert ack is not None and ack.result == 0 and v.state.mode == "GUIDED"
     finally:
         m.close()
+
+
+def test_no_fence_status_while_the_fence_is_disabled(threaded_vehicle, client_factory, tmp_path):
+    """GCS_MAVLINK::send_fence_status returns while the fence is disabled (FENCE_ENABLE 0, the
+    default): a client asking for FENCE_STATUS hears none until the fence is enabled."""
+    v = threaded_vehicle(dialect="ardupilot", speedup=8.0, fences_path=_scenario(tmp_path, [[10, -5, 20, 5]]))
+    c = client_factory(v.listen_address[1])
+    assert c.command(MAV.MAV_CMD_SET_MESSAGE_INTERVAL, MAV.MAVLINK_MSG_ID_FENCE_STATUS, 2e5) == 0
+    assert c.recv("FENCE_STATUS", 1.5) is None
+    assert c.command(MAV.MAV_CMD_DO_FENCE_ENABLE, 1) == 0
+    assert c.recv("FENCE_STATUS", 3.0) is not None
