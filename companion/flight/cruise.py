@@ -102,6 +102,7 @@ class Pace:
     lat_accel_mps2: float | None = None
     commit_s: float = 3.0
     tilt_limit_rad: float | None = None   # ANGLE_MAX / MPC_TILTMAX_AIR (None: not read)
+    stop_lag_s: float = 0.0               # how late a stop from full speed begins (speed_setting.AP_STOP_LAG_S)
 
 
 def lead_for(speed_mps: float, accel_mps2: float, gain: float) -> float:

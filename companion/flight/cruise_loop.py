@@ -130,7 +130,7 @@ async def cruise(pl: Cruising, goal: np.ndarray, alt_m: float, pace: Pace) -> st
     budget = cfg.planner.tracking_budget_m
     lag = cc.tracking_lag_s if cc.tracking_lag_s is not None else TRACKING_LAG_S["px4" if v.dialect.is_px4 else "ardupilot"]
     route = RouteAhead(v.position_ne())
-    course = _Course(route, limits, v.vehicle_time_s())
+    course = _Course(route, limits, v.vehicle_time_s(), position_gain=cc.position_gain)
     governor = LeanGovernor(pace.tilt_limit_rad, math.atan(pl.wind_accel_mps2 / GRAVITY_MPS2))
     rerouted_s = -math.inf
     near = _Near(max(full, float(limits.commit_m(pace.speed_mps))) + cfg.margin_m + budget + 3.0)
@@ -167,7 +167,8 @@ async def cruise(pl: Cruising, goal: np.ndarray, alt_m: float, pace: Pace) -> st
             # the vehicle went wide of the route (a lag, a gust): plan afresh from where it is,
             # still flying towards the target streamed last (checked when it was streamed)
             route, rerouted_s = RouteAhead(p), now
-            course = _Course(route, governor.limits(limits), now, v_start_mps=float(np.hypot(*vel)))
+            course = _Course(route, governor.limits(limits), now, v_start_mps=float(np.hypot(*vel)),
+                             position_gain=cc.position_gain)
             await asyncio.sleep(period)
             continue
         target, tvel, log = pick
@@ -181,7 +182,7 @@ async def cruise(pl: Cruising, goal: np.ndarray, alt_m: float, pace: Pace) -> st
             # the planner found no step from the route's end: at rest there, plan from here
             if float(np.hypot(*vel)) < 0.5:
                 route = RouteAhead(p)
-                course = _Course(route, governor.limits(limits), v.vehicle_time_s())
+                course = _Course(route, governor.limits(limits), v.vehicle_time_s(), position_gain=cc.position_gain)
         reason = pl.stuck.stuck_reason()
         if reason is not None:
             return f"stuck: {reason}"
@@ -203,7 +204,8 @@ def trajectory_limits(pace: Pace, feed_forward: bool, wind_accel_mps2: float = 0
         left = GRAVITY_MPS2 * math.tan(pace.tilt_limit_rad) - wind_accel_mps2
         floor = 0.2 * accel  # never planned as if it could not move: the wind guard decides that
         accel, lat = max(floor, min(accel, left)), max(0.2 * lat, min(lat, left))
-    return Limits(pace.speed_mps, accel * HEADROOM, lat * HEADROOM, pace.commit_s if feed_forward else 0.0)
+    return Limits(pace.speed_mps, accel * HEADROOM, lat * HEADROOM, pace.commit_s if feed_forward else 0.0,
+                  pace.stop_lag_s if feed_forward else 0.0)
 
 
 def wind_load_mps2(vehicle) -> float:
@@ -264,8 +266,10 @@ class _Course:
     commanded point, at its planned speed (the velocity streamed stays continuous), whenever the
     route grows."""
 
-    def __init__(self, route: RouteAhead, limits: Limits, now_s: float, v_start_mps: float = 0.0) -> None:
+    def __init__(self, route: RouteAhead, limits: Limits, now_s: float, v_start_mps: float = 0.0,
+                 position_gain: float = 1.0) -> None:
         self.route, self.limits = route, limits
+        self.position_gain = position_gain   # the autopilot's position P (1/s): speed per metre of lead
         self.s_cmd = route.s
         self.t_s = now_s
         self.v_start = min(v_start_mps, limits.speed_mps)
@@ -294,15 +298,18 @@ class _Course:
         s = self.traj.advance(self.s_cmd, dt)
         # never pushed up to the vehicle: a target streamed just ahead of a vehicle that had caught
         # up would add the position loop's P·error to the velocity fed forward, and it would run
-        self.s_cmd = min(s, r.s + _lead_room(self.traj.speed_at(r.s)), self.traj.end_s)
+        v_here = self.traj.speed_at(r.s)
+        room = _lead_room(v_here) + (v_here - self.traj.ff_at(r.s)) / self.position_gain
+        self.s_cmd = min(s, r.s + room, self.traj.end_s)
         self.s_cmd = max(self.s_cmd, self.traj.s_m[0])
 
 
 def _lead_room(v_mps: float) -> float:
     """How far (m) the commanded point may run ahead of the vehicle's projection on the route:
-    :data:`LEAD_ROOM_S` of the planned speed plus :data:`MIN_LEAD_ROOM_M`. Any more and the
-    position loop's P·error adds to the velocity fed forward: the vehicle would fly faster than
-    planned to catch up."""
+    :data:`LEAD_ROOM_S` of the planned speed plus :data:`MIN_LEAD_ROOM_M` — and, where the
+    feed-forward is cut below the planned speed (its commitment near a zone), the lead whose
+    P·error makes up the difference (_Course.update). Any more and the position loop's P·error
+    adds to the velocity fed forward: the vehicle would fly faster than planned to catch up."""
     return MIN_LEAD_ROOM_M + v_mps * LEAD_ROOM_S
 
 
@@ -321,12 +328,14 @@ def _pos_vel_target(pl: Cruising, course: _Course, p: np.ndarray, obstacles: Obs
         if not (pl.step_is_clear(p, target) and pl._admitted(p, target)):
             continue
         speed = float(np.hypot(*tvel))
+        ff = min(traj.ff_at(s), speed)
         if speed > 1e-6:
-            reach = float(course.limits.commit_m(speed))
+            reach = float(course.limits.commit_m(speed, ff))
             end = target + tvel * (reach / speed)
             if float(obstacles.segment_clearance(target, end[None])[0]) < obstacles.margin_m - budget_m:
-                tvel = tvel * 0.0  # (the profile keeps this from happening: a safety net)
-        return target, tvel, {"v_mps": round(speed, 3), "s_cmd_m": round(s, 3)}
+                ff = 0.0  # (the profile keeps this from happening: a safety net)
+            tvel = tvel * (ff / speed)
+        return target, tvel, {"v_mps": round(speed, 3), "ff_mps": round(ff, 3), "s_cmd_m": round(s, 3)}
     return None
 
 

@@ -57,7 +57,7 @@ class SpeedParams:
 #: defaults), and a link back just after the timeout finds it still fast and BRAKE starts the stop
 #: again (ModeBrake's jerk-limited exponential tail: 22 m from 10 m/s on SITL, the brake_mode
 #: trace). Measured on the mock fitted to those traces, a 3 s outage at 4.9 m/s took the vehicle
-#: 0.85 s of its speed further than v·GUID_TIMEOUT + v²/(2a); the commitment adds 1 s of it.
+#: 0.85 s of its speed further than v·GUID_TIMEOUT + v²/(2a); every stop adds 1 s of its speed.
 AP_STOP_LAG_S = 1.0
 PARAMS = {"ardupilot": SpeedParams("WPNAV_SPEED", None, "WPNAV_ACCEL", 0.01, "ANGLE_MAX", 0.01, 30.0,
                                    "GUID_TIMEOUT", 3.0, AP_STOP_LAG_S),
@@ -121,10 +121,10 @@ async def set_pace(vehicle, cfg: CruiseConfig, time_scale: float = 1.0) -> Pace:
     tilt_deg = tilt_read * p.tilt_scale if tilt_read is not None else p.tilt_default_deg
     lat = min(accel, GRAVITY_MPS2 * math.tan(math.radians(min(tilt_deg, 80.0))))
     commit = commit_read if commit_read is not None else p.commit_default
-    commit_s = (1.0 / commit if dialect == "px4" else commit) + p.stop_lag_s
+    commit_s = 1.0 / commit if dialect == "px4" else commit
     tilt_rad = math.radians(min(tilt_deg, 80.0))
     if cfg.speed_mps is None:
-        return Pace(cruise, limit, accel, source, lat, commit_s, tilt_rad)
+        return Pace(cruise, limit, accel, source, lat, commit_s, tilt_rad, p.stop_lag_s)
     speed = cfg.speed_mps
     try:
         await vehicle.command(mav2.MAV_CMD_DO_CHANGE_SPEED, 1.0, speed, -1.0, 0.0)
@@ -135,8 +135,8 @@ async def set_pace(vehicle, cfg: CruiseConfig, time_scale: float = 1.0) -> Pace:
     if speed > limit and not (accepted and dialect == "ardupilot"):
         log.warning("--speed %.1f m/s is above the vehicle's %s: flying at %.1f m/s", speed, source, limit)
         return Pace(limit, limit, accel, f"--speed {speed:g} m/s capped by {limit_name} {limit:g} m/s ({source})", lat,
-                    commit_s, tilt_rad)
+                    commit_s, tilt_rad, p.stop_lag_s)
     if speed > limit:
         limit = speed  # ArduPilot's guided speed was raised by the command
     return Pace(speed, limit, accel, f"--speed {speed:g} m/s (DO_CHANGE_SPEED {'accepted' if accepted else 'refused'}; {source})",
-                lat, commit_s, tilt_rad)
+                lat, commit_s, tilt_rad, p.stop_lag_s)

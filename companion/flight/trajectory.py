@@ -14,12 +14,19 @@ uniformly onto the arc — so a projection of the vehicle on the route indexes t
 Speed. Samples about every :data:`SAMPLE_M` carry a speed cap: the cruise speed; on an arc
 sqrt(a_lat · R); at a vertex no arc could round, the speed whose velocity step 2·v·sin(θ/2) stays
 under :data:`SHARP_STEP_MPS`; and, for targets that carry a velocity (``commit_s`` > 0), the speed
-whose *commitment* — ``v · commit_s`` straight on along the tangent (what an autopilot flies on
-its own when the stream stops: ArduCopter advances a position + velocity target for GUID_TIMEOUT)
-and then its stopping distance v² / (2a) — keeps ``margin − slack`` from every zone. A forward pass
-from ``v_start`` and a backward pass to 0 at the end of the route (what is planned and checked is
-where the vehicle can always stop), both with |dv²/dσ| ≤ 2a over the path length σ, give the
-time-optimal profile under those caps.
+whose stop straight on along the tangent — ``v · stop_lag_s + v² / (2a)`` — keeps
+``margin − slack`` from every zone. A forward pass from ``v_start`` and a backward pass to 0 at
+the end of the route (what is planned and checked is where the vehicle can always stop), both
+with |dv²/dσ| ≤ 2a over the path length σ, give the time-optimal profile under those caps.
+
+Feed-forward. A velocity streamed with the target is what the autopilot flies on by itself when
+the stream stops (ArduCopter advances a position + velocity target for GUID_TIMEOUT, PX4 settles
+v / MPC_XY_P past it): its *commitment* ``ff · commit_s`` straight on, then the stop from the
+planned speed, must keep ``margin − slack`` too. So each sample also carries the feed-forward
+speed ``ff ≤ v`` whose commitment fits (:attr:`Trajectory.ff_mps`); where it is below the planned
+speed the position loop makes up the rest from the target's lead (companion/flight/cruise_loop.py),
+and the vehicle keeps its speed near zones instead of crawling at the speed the whole
+commitment would allow (map #1 on ArduCopter SITL: 1.5–2.5 m/s for 7 s).
 
 :func:`time_optimal_s` is the same profile over a whole route from rest to rest with the vehicle's
 full limits and the largest rounding the geometry allows (no zones, no commitment): the lower
@@ -64,28 +71,45 @@ class Limits:
     accel_mps2: float
     lat_accel_mps2: float
     commit_s: float = 0.0
+    stop_lag_s: float = 0.0   # the stop starts this late at full speed (s: ArduCopter's jerk, BRAKE's restart)
 
     def __post_init__(self) -> None:
         for name in ("speed_mps", "accel_mps2", "lat_accel_mps2"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"trajectory {name} must be > 0, got {v!r}")
-        if not (math.isfinite(self.commit_s) and self.commit_s >= 0):
-            raise ValueError(f"trajectory commit_s must be >= 0 s, got {self.commit_s!r}")
+        for name in ("commit_s", "stop_lag_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"trajectory {name} must be >= 0 s, got {v!r}")
 
     def scaled(self, fraction: float) -> "Limits":
         """The same limits with the accelerations scaled by ``fraction`` (headroom for feedback)."""
-        return Limits(self.speed_mps, self.accel_mps2 * fraction, self.lat_accel_mps2 * fraction, self.commit_s)
+        return Limits(self.speed_mps, self.accel_mps2 * fraction, self.lat_accel_mps2 * fraction, self.commit_s,
+                      self.stop_lag_s)
 
-    def commit_m(self, v_mps: float | np.ndarray) -> float | np.ndarray:
-        """How far (m) a target's velocity ``v_mps`` carries the vehicle on: v·commit_s + v²/(2a)."""
-        return v_mps * self.commit_s + v_mps * v_mps / (2.0 * self.accel_mps2)
+    def stop_m(self, v_mps: float | np.ndarray) -> float | np.ndarray:
+        """How far (m) the vehicle goes on from ``v_mps`` before it stands: v·stop_lag_s + v²/(2a)."""
+        return v_mps * self.stop_lag_s + v_mps * v_mps / (2.0 * self.accel_mps2)
 
-    def speed_for_commit(self, d_m: np.ndarray) -> np.ndarray:
-        """(K,) the speed whose :meth:`commit_m` is ``d_m`` (K,) — the inverse, never negative."""
-        a, T = self.accel_mps2, self.commit_s
+    def commit_m(self, v_mps: float | np.ndarray, ff_mps: float | np.ndarray | None = None) -> float | np.ndarray:
+        """How far (m) a target streamed with feed-forward ``ff_mps`` (default ``v_mps``) carries a
+        vehicle flying ``v_mps`` on when the stream stops: ff·commit_s, then its stop."""
+        ff = v_mps if ff_mps is None else ff_mps
+        return ff * self.commit_s + self.stop_m(v_mps)
+
+    def speed_for_stop(self, d_m: np.ndarray) -> np.ndarray:
+        """(K,) the speed whose :meth:`stop_m` is ``d_m`` (K,) — the inverse, never negative."""
+        a, T = self.accel_mps2, self.stop_lag_s
         d = np.maximum(np.asarray(d_m, dtype=float), 0.0)
         return a * (-T + np.sqrt(T * T + 2.0 * d / a))
+
+    def ff_for_commit(self, d_m: np.ndarray, v_mps: np.ndarray) -> np.ndarray:
+        """(K,) the feed-forward (0..v) whose :meth:`commit_m` at speed ``v_mps`` is at most ``d_m``."""
+        if self.commit_s <= 0:
+            return np.asarray(v_mps, dtype=float)
+        room = np.asarray(d_m, dtype=float) - self.stop_m(np.asarray(v_mps, dtype=float))
+        return np.clip(room / self.commit_s, 0.0, v_mps)
 
 
 @dataclass(frozen=True, eq=False)
@@ -98,6 +122,7 @@ class Trajectory:
     u_ne: np.ndarray
     v_mps: np.ndarray
     t_s: np.ndarray
+    ff_mps: np.ndarray | None = None   # (K,) the feed-forward speed a target there may carry (None: v)
 
     @property
     def duration_s(self) -> float:
@@ -118,6 +143,10 @@ class Trajectory:
         n = float(np.hypot(*u))
         u = u / n if n > 1e-9 else u
         return p, u * self.speed_at(s)
+
+    def ff_at(self, s_m: float) -> float:
+        """The feed-forward speed (m/s) a target at ``s_m`` may carry (module docstring)."""
+        return self.speed_at(s_m) if self.ff_mps is None else float(np.interp(s_m, self.s_m, self.ff_mps))
 
     def time_at(self, s_m: float) -> float:
         return float(np.interp(s_m, self.s_m, self.t_s))
@@ -223,18 +252,25 @@ def plan(route_ne: np.ndarray, limits: Limits, s_from_m: float = 0.0, v_start_mp
         sharp = valid & (d[kk] == 0) & (theta[kk] > MIN_TURN_RAD) & (np.abs(s - Sv[kk]) < 1e-9)
         if sharp.any():
             cap[sharp] = np.minimum(cap[sharp], SHARP_STEP_MPS / (2.0 * np.sin(theta[kk[sharp]] / 2.0)))
+    room = None
     if limits.commit_s > 0 and obstacles is not None and obstacles.count + int(obstacles.has_inclusion):
-        cap = np.minimum(cap, _commit_caps(p, u, limits, obstacles, commit_slack_m))
+        room = _clear_ahead(p, u, limits, obstacles, commit_slack_m)
+    if room is not None:
+        stop_cap = np.maximum(limits.speed_for_stop(room), min(CREEP_MPS, limits.speed_mps))
+        cap = np.minimum(cap, np.where(np.isinf(room), limits.speed_mps, stop_cap))
     sigma = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
     v = _profile(sigma, cap, max(float(v_start_mps), 0.0), limits.accel_mps2)
     ds = np.diff(sigma)
     vm = 0.5 * (v[:-1] + v[1:])
     dt = np.where(ds > 0, ds / np.maximum(vm, 1e-6), 0.0)
-    return Trajectory(s, p, u, v, np.concatenate([[0.0], np.cumsum(dt)]))
+    ff = None if room is None else np.where(np.isinf(room), v, limits.ff_for_commit(room, v))
+    return Trajectory(s, p, u, v, np.concatenate([[0.0], np.cumsum(dt)]), ff)
 
 
-def _commit_caps(p: np.ndarray, u: np.ndarray, limits: Limits, obstacles: ObstacleSet, slack_m: float) -> np.ndarray:
-    """(K,) the speed at each sample whose straight-on commitment keeps ``margin − slack_m``."""
+def _clear_ahead(p: np.ndarray, u: np.ndarray, limits: Limits, obstacles: ObstacleSet, slack_m: float) -> np.ndarray:
+    """(K,) how far (m) straight on along its tangent each sample keeps ``margin − slack_m`` —
+    the longest of :data:`COMMIT_LADDER` of the full commitment at the cruise speed (inf: all of
+    it; 0: none)."""
     full = float(limits.commit_m(limits.speed_mps))
     fr = np.asarray(COMMIT_LADDER)
     ends = p[:, None, :] + u[:, None, :] * (full * fr)[None, :, None]
@@ -242,8 +278,7 @@ def _commit_caps(p: np.ndarray, u: np.ndarray, limits: Limits, obstacles: Obstac
     clear = obstacles.segment_clearance(np.repeat(p, len(fr), axis=0), ends.reshape(-1, 2)).reshape(len(p), len(fr)) >= keep
     first = np.where(clear.any(axis=1), clear.argmax(axis=1), -1)
     dist = np.where(first >= 0, full * fr[np.maximum(first, 0)], 0.0)
-    caps = np.maximum(limits.speed_for_commit(dist), min(CREEP_MPS, limits.speed_mps))
-    return np.where(first == 0, limits.speed_mps, caps)
+    return np.where(first == 0, np.inf, dist)
 
 
 def _profile(sigma: np.ndarray, cap: np.ndarray, v0: float, a: float) -> np.ndarray:

@@ -81,12 +81,13 @@ async def test_px4_offboard_ignores_do_change_speed_and_the_pace_still_holds(tmp
 
 
 @pytest.mark.parametrize("dialect,params,commit_s", [
-    # how long ArduCopter moves a pos+vel target on, and the jerk-limited stop after it
-    ("ardupilot", {"GUID_TIMEOUT": 2.0}, 2.0 + AP_STOP_LAG_S),
+    ("ardupilot", {"GUID_TIMEOUT": 2.0}, 2.0),     # how long ArduCopter moves a pos+vel target on
     ("px4", {"MPC_XY_P": 0.5}, 2.0),               # PX4 settles v / MPC_XY_P past its last target
 ])
 async def test_the_pace_reads_what_a_velocity_target_commits_the_vehicle_to(dialect, params, commit_s):
     pace, _ = await _pace(dialect, CruiseConfig(), params)
     assert pace.commit_s == pytest.approx(commit_s)
+    # ArduCopter's stop is jerk-limited and BRAKE restarts it after a link back: it begins late
+    assert pace.stop_lag_s == (AP_STOP_LAG_S if dialect == "ardupilot" else 0.0)
     # a turn asks no more than the acceleration the position controller shapes with
     assert pace.lat_accel_mps2 is not None and 0 < pace.lat_accel_mps2 <= pace.accel_mps2

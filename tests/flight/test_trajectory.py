@@ -91,14 +91,24 @@ def test_arcs_and_commitments_keep_out_of_the_inflated_zones():
     zones = [box(*wall), box(*inside)]
     line = LineString(tr.p_ne)
     assert min(z.distance(line) for z in zones) >= MARGIN - 1e-6
-    # every sample's commitment (v·T straight on, then its stopping distance) keeps margin − slack
-    for p, u, v in zip(tr.p_ne, tr.u_ne, tr.v_mps):
+    # every sample's commitment (its feed-forward·T straight on, then the stop from its planned
+    # speed) keeps margin − slack (shapely as the oracle)
+    assert tr.ff_mps is not None
+    for p, u, v, ff in zip(tr.p_ne, tr.u_ne, tr.v_mps, tr.ff_mps):
+        assert 0.0 <= ff <= v + 1e-12
         if v <= 0.3 + 1e-9:
             continue
-        ray = LineString([p, p + u * float(lim.commit_m(v))])
-        assert min(z.distance(ray) for z in zones) >= MARGIN - 0.5 - 1e-6, (p, v)
-    # and it is slower than the same route without the commitment
-    assert tr.duration_s > plan(route, Limits(10.0, 2.5, 2.5), obstacles=obs).duration_s
+        ray = LineString([p, p + u * float(lim.commit_m(v, ff))])
+        assert min(z.distance(ray) for z in zones) >= MARGIN - 0.5 - 1e-6, (p, v, ff)
+    # towards the wall the feed-forward is cut below the planned speed, which keeps more of its
+    # speed than a profile slowed until the whole commitment fits
+    assert np.any(tr.ff_mps < tr.v_mps - 0.5)
+    full = lim.commit_m(tr.v_mps)
+    old_rule_fits = np.array([min(z.distance(LineString([p, p + u * float(d)])) for z in zones) >= MARGIN - 0.5
+                              for p, u, d in zip(tr.p_ne, tr.u_ne, full)])
+    assert not old_rule_fits.all()
+    # and it is no faster than the same route without any stop rule
+    assert tr.duration_s >= plan(route, Limits(10.0, 2.5, 2.5), obstacles=obs).duration_s - 1e-9
 
 
 def test_the_trajectory_clock():

@@ -108,8 +108,13 @@ def test_the_demo_exit_code_is_never_0_with_a_breach(flight_code, reached, breac
 def test_demo_with_an_outage_shows_the_companion_handling_it(tmp_path, capsys):
     """A 4 s outage (longer than the 3 s link-loss time) mid-flight: the summary lists the
     companion's link_lost / link_back events; the exit code is the flight's, 0 only without breach."""
-    code = demo_command(map=str(_small_map(tmp_path)), dialect="ardupilot", speedup="10", out=str(tmp_path / "t.png"),
-                        quiet=True, outage="15,4", loss="0.05", latency="10")  # after wait_ready, even on a busy host
+    # a route long enough (about 30 s of flight) that the outage at t = 15 s, after wait_ready even on
+    # a busy host, falls in the flight however fast the cruise is
+    p = tmp_path / "long.json"
+    p.write_text(json.dumps({"frame": "local_ned", "origin": [-33.86, -70.65, 550.0], "bounds": [0, 0, 160, 160],
+                             "start": [5, 5], "goal": [150, 145], "obstacles": [[40, 35, 60, 75]]}))
+    code = demo_command(map=str(p), dialect="ardupilot", speedup="10", out=str(tmp_path / "t.png"),
+                        quiet=True, outage="15,4", loss="0.05", latency="10")
     out = capsys.readouterr().out
     assert "what the companion did:" in out
     assert "link_lost" in out and "link_back" in out
