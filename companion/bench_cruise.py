@@ -65,9 +65,31 @@ def bench_cruise(quick: bool = False, rate_hz: float = 20.0, speedup: float = 10
 
 
 def route_of(flight) -> np.ndarray:
-    """(K, 2) the route a flight planned: where its track starts, then every planned step."""
+    """(K, 2) the route a flight planned and flew: where its track starts, then every planned step
+    — but where it planned afresh from the vehicle's position (``route_restarts``) the route
+    planned beyond that point is dropped: it is cut at its point nearest the vehicle, and goes on
+    with the steps planned from there (else a re-plan would count the dropped plan, and the way
+    back, as route)."""
     start = flight.track_ne[:1] if len(flight.track_ne) else np.zeros((0, 2))
-    return np.vstack([start, np.asarray(flight.targets_ne, dtype=float).reshape(-1, 2)])
+    targets = np.asarray(flight.targets_ne, dtype=float).reshape(-1, 2)
+    restarts = dict((int(k), np.asarray(p, dtype=float)) for k, p in getattr(flight, "route_restarts", []))
+    pts = [q for q in start]
+    for i, t in enumerate(targets):
+        if i in restarts and len(pts) > 1:
+            pts = _cut_at_nearest(pts, restarts[i])
+        pts.append(t)
+    return np.array(pts).reshape(-1, 2)
+
+
+def _cut_at_nearest(pts: list[np.ndarray], p: np.ndarray) -> list[np.ndarray]:
+    """``pts`` up to its point nearest ``p`` (that point ends it)."""
+    a, b = np.asarray(pts[:-1]), np.asarray(pts[1:])
+    d = b - a
+    L2 = np.maximum(np.einsum("ij,ij->i", d, d), 1e-12)
+    u = np.clip(np.einsum("ij,ij->i", p - a, d) / L2, 0.0, 1.0)
+    q = a + u[:, None] * d
+    i = int(np.argmin(np.hypot(*(q - p).T)))
+    return list(pts[:i + 1]) + [q[i]]
 
 
 def lower_bound_s(flight) -> float:

@@ -167,6 +167,7 @@ async def cruise(pl: Cruising, goal: np.ndarray, alt_m: float, pace: Pace) -> st
             # the vehicle went wide of the route (a lag, a gust): plan afresh from where it is,
             # still flying towards the target streamed last (checked when it was streamed)
             route, rerouted_s = RouteAhead(p), now
+            pl.result.route_restarts.append((len(pl.result.targets_ne), [float(x) for x in p]))
             course = _Course(route, governor.limits(limits), now, v_start_mps=float(np.hypot(*vel)),
                              position_gain=cc.position_gain)
             await asyncio.sleep(period)
@@ -182,6 +183,7 @@ async def cruise(pl: Cruising, goal: np.ndarray, alt_m: float, pace: Pace) -> st
             # the planner found no step from the route's end: at rest there, plan from here
             if float(np.hypot(*vel)) < 0.5:
                 route = RouteAhead(p)
+                pl.result.route_restarts.append((len(pl.result.targets_ne), [float(x) for x in p]))
                 course = _Course(route, governor.limits(limits), v.vehicle_time_s(), position_gain=cc.position_gain)
         reason = pl.stuck.stuck_reason()
         if reason is not None:

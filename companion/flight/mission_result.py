@@ -31,6 +31,9 @@ class MissionResult:
     plan_times_s: list[float] = field(default_factory=list)
     track_ne: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     targets_ne: list[list[float]] = field(default_factory=list)
+    #: Continuous flight planned its route afresh from the vehicle's position: (how many of
+    #: ``targets_ne`` came before, that position) — the route flown drops what was planned beyond it.
+    route_restarts: list[tuple[int, list[float]]] = field(default_factory=list)
     origin_source: str | None = None
     dialect: str = ""
     events: list[dict] = field(default_factory=list)
