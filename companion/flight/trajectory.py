@@ -74,6 +74,8 @@ class Limits:
     stop_lag_s: float = 0.0   # the stop starts this late at full speed (s: ArduCopter's jerk, BRAKE's restart)
 
     def __post_init__(self) -> None:
+        for name in ("speed_mps", "accel_mps2", "lat_accel_mps2", "commit_s", "stop_lag_s"):
+            object.__setattr__(self, name, float(getattr(self, name)))  # an int speed made the caps ints
         for name in ("speed_mps", "accel_mps2", "lat_accel_mps2"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
@@ -233,7 +235,7 @@ def plan(route_ne: np.ndarray, limits: Limits, s_from_m: float = 0.0, v_start_mp
     useg = np.diff(pts, axis=0) / np.diff(cum)[:, None]
     p = pts[seg_i] + (s - cum[seg_i])[:, None] * useg[seg_i]
     u = useg[seg_i].copy()
-    cap = np.full(len(s), limits.speed_mps)
+    cap = np.full(len(s), limits.speed_mps, dtype=float)
     # which vertex's arc (if any) holds each sample: vertex k = segment index or the one before
     for off in (0, 1):
         k = seg_i - 1 + off                       # interior vertex index (vertex k+1 of pts)

@@ -131,3 +131,12 @@ def test_limits_refuse_what_cannot_be_flown(bad):
 def test_a_route_of_one_point_is_a_standstill():
     tr = plan(np.array([[3.0, 4.0]]), Limits(5.0, 2.5, 2.5))
     assert tr.duration_s == 0.0 and np.allclose(tr.state_at(0.0)[0], [3.0, 4.0]) and not math.isnan(tr.speed_at(0.0))
+
+
+def test_an_integer_speed_plans_as_its_float():
+    """``Limits(5, ...)`` (a speed given as an int) plans the same profile as 5.0: the caps were
+    once an integer array, and a turn's 0.4 m/s cap became 0 — a trajectory that never ended."""
+    route = np.array([[0.0, 0.0], [20.0, 0.0], [0.5, 0.3], [10.0, 10.0]])  # a near reversal
+    a, b = plan(route, Limits(5, 2, 2)), plan(route, Limits(5.0, 2.0, 2.0))
+    assert np.allclose(a.v_mps, b.v_mps) and a.duration_s == pytest.approx(b.duration_s)
+    assert a.duration_s < 60.0 and np.all(a.v_mps[1:-1] > 0.0)
