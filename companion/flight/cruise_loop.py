@@ -301,8 +301,11 @@ class _Course:
         # never pushed up to the vehicle: a target streamed just ahead of a vehicle that had caught
         # up would add the position loop's P·error to the velocity fed forward, and it would run
         v_here = self.traj.speed_at(r.s)
-        room = _lead_room(v_here) + (v_here - self.traj.ff_at(r.s)) / self.position_gain
-        self.s_cmd = min(s, r.s + room, self.traj.end_s)
+        # where the feed-forward is cut the lead makes up the speed — never more than the speed
+        # planned where the commanded point is: braking (a corner, the route's end) it shrinks
+        v_lead = min(v_here, self.traj.speed_at(self.s_cmd))
+        make_up = max(0.0, v_lead - self.traj.ff_at(self.s_cmd))
+        self.s_cmd = min(s, r.s + _lead_room(v_here) + make_up / self.position_gain, self.traj.end_s)
         self.s_cmd = max(self.s_cmd, self.traj.s_m[0])
 
 
