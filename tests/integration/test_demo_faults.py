@@ -108,17 +108,18 @@ def test_the_demo_exit_code_is_never_0_with_a_breach(flight_code, reached, breac
 def test_demo_with_an_outage_shows_the_companion_handling_it(tmp_path, capsys):
     """A 4 s outage (longer than the 3 s link-loss time) mid-flight: the summary lists the
     companion's link_lost / link_back events; the exit code is the flight's, 0 only without breach."""
-    # a route long enough (about 30 s of flight) that the outage at t = 15 s, after wait_ready even on
-    # a busy host, falls in the flight however fast the cruise is
+    # the outage at t = 45 s (vehicle time) comes after wait_ready even on a busy host with a lossy
+    # link (its nine stream requests, a lost one retried, cost seconds of vehicle time at speedup
+    # 10), and the route is long enough (about 60 s of flight) that it falls in the flight
     p = tmp_path / "long.json"
-    p.write_text(json.dumps({"frame": "local_ned", "origin": [-33.86, -70.65, 550.0], "bounds": [0, 0, 160, 160],
-                             "start": [5, 5], "goal": [150, 145], "obstacles": [[40, 35, 60, 75]]}))
+    p.write_text(json.dumps({"frame": "local_ned", "origin": [-33.86, -70.65, 550.0], "bounds": [0, 0, 240, 240],
+                             "start": [5, 5], "goal": [225, 215], "obstacles": [[60, 50, 90, 110]]}))
     code = demo_command(map=str(p), dialect="ardupilot", speedup="10", out=str(tmp_path / "t.png"),
-                        quiet=True, outage="15,4", loss="0.05", latency="10")
+                        quiet=True, outage="45,4", loss="0.05", latency="10")
     out = capsys.readouterr().out
     assert "what the companion did:" in out
     assert "link_lost" in out and "link_back" in out
-    assert "outage 4 s at t = 15 s" in out
+    assert "outage 4 s at t = 45 s" in out
     line = next(ln for ln in out.splitlines() if "fence breaches (vehicle)" in ln)
     breaches = int(line.split("│")[2])
     assert code != EXIT_OK or breaches == 0
