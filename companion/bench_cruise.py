@@ -20,6 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
+from companion.defaults import ACCEPTANCE_M
+
 ROOT = Path(__file__).resolve().parent.parent
 SUITE_FAMILIES = ("sparse", "dense", "corridors", "traps", "mazes")
 SPEEDS_MPS = (3.0, 5.0, 10.0)
@@ -92,9 +94,10 @@ def _cut_at_nearest(pts: list[np.ndarray], p: np.ndarray) -> list[np.ndarray]:
     return list(pts[:i + 1]) + [q[i]]
 
 
-def lower_bound_s(flight) -> float:
+def lower_bound_s(flight, arrive_within_m: float = ACCEPTANCE_M) -> float:
     """The time-optimal time (s) of the flight's planned route under the limits its ``pace``
-    event names (NaN without one: a step-by-step flight)."""
+    event names, to where it comes within the acceptance radius of its end (the flight's own
+    arrival; NaN without a pace: a step-by-step flight)."""
     from companion.flight.trajectory import Limits, time_optimal_s
 
     pace = next((e for e in flight.events if e.get("event") == "pace"), None)
@@ -102,7 +105,7 @@ def lower_bound_s(flight) -> float:
     if pace is None or len(route) < 2:
         return float("nan")
     lat = pace.get("lat_accel_mps2") or pace["accel_mps2"]
-    return time_optimal_s(route, Limits(pace["speed_mps"], pace["accel_mps2"], lat))
+    return time_optimal_s(route, Limits(pace["speed_mps"], pace["accel_mps2"], lat), arrive_within_m)
 
 
 def _fly(m: Path, d: str, speed: float, target: str, rate_hz: float, speedup: float,

@@ -209,7 +209,7 @@ def _corners(pts: np.ndarray, obstacles: ObstacleSet | None):
 
 
 def plan(route_ne: np.ndarray, limits: Limits, s_from_m: float = 0.0, v_start_mps: float = 0.0,
-         obstacles: ObstacleSet | None = None, commit_slack_m: float = 0.0) -> Trajectory:
+         obstacles: ObstacleSet | None = None, commit_slack_m: float = 0.0, stop_at_end: bool = True) -> Trajectory:
     """The time-optimal trajectory along ``route_ne`` (N, 2) from arc length ``s_from_m`` at
     ``v_start_mps`` to rest at the route's end, under ``limits`` (module docstring). With
     ``obstacles`` (inflated by the margin) arcs stay out of them and, when ``limits.commit_s`` > 0,
@@ -261,7 +261,7 @@ def plan(route_ne: np.ndarray, limits: Limits, s_from_m: float = 0.0, v_start_mp
         stop_cap = np.maximum(limits.speed_for_stop(room), min(CREEP_MPS, limits.speed_mps))
         cap = np.minimum(cap, np.where(np.isinf(room), limits.speed_mps, stop_cap))
     sigma = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
-    v = _profile(sigma, cap, max(float(v_start_mps), 0.0), limits.accel_mps2)
+    v = _profile(sigma, cap, max(float(v_start_mps), 0.0), limits.accel_mps2, stop_at_end)
     ds = np.diff(sigma)
     vm = 0.5 * (v[:-1] + v[1:])
     dt = np.where(ds > 0, ds / np.maximum(vm, 1e-6), 0.0)
@@ -283,27 +283,39 @@ def _clear_ahead(p: np.ndarray, u: np.ndarray, limits: Limits, obstacles: Obstac
     return np.where(first == 0, np.inf, dist)
 
 
-def _profile(sigma: np.ndarray, cap: np.ndarray, v0: float, a: float) -> np.ndarray:
+def _profile(sigma: np.ndarray, cap: np.ndarray, v0: float, a: float, stop_at_end: bool = True) -> np.ndarray:
     """Forward (from ``v0``, kept: the speed the vehicle was given) and backward (to 0 at the
-    end) passes, |Δ(v²)| ≤ 2a·Δσ, v ≤ cap."""
+    end, unless not ``stop_at_end``) passes, |Δ(v²)| ≤ 2a·Δσ, v ≤ cap."""
     n = len(sigma)
     v = np.array(cap, dtype=float)
     v[0] = v0
     ds = np.diff(sigma)
     for i in range(n - 1):
         v[i + 1] = min(v[i + 1], math.sqrt(v[i] * v[i] + 2.0 * a * ds[i]))
-    v[-1] = 0.0
+    if stop_at_end:
+        v[-1] = 0.0
     for i in range(n - 2, 0, -1):
         v[i] = min(v[i], math.sqrt(v[i + 1] * v[i + 1] + 2.0 * a * ds[i]))
     return v
 
 
-def time_optimal_s(route_ne: np.ndarray, limits: Limits) -> float:
-    """The lower bound (s) of a flight along ``route_ne`` (N, 2) from rest to rest: the
-    time-optimal profile under the vehicle's full ``limits`` with the largest rounding the route's
-    geometry allows and no zones (nor commitment) to slow it."""
+def time_optimal_s(route_ne: np.ndarray, limits: Limits, arrive_within_m: float = 0.0) -> float:
+    """The lower bound (s) of a flight along ``route_ne`` (N, 2) from rest: the time-optimal
+    profile under the vehicle's full ``limits`` with the largest rounding the route's geometry
+    allows and no zones (nor commitment) to slow it — to rest at the end, or, with
+    ``arrive_within_m`` > 0, to where the route comes that near its end at whatever speed (a flight
+    "arrives" inside its acceptance radius, still moving)."""
     lim = Limits(limits.speed_mps, limits.accel_mps2, limits.lat_accel_mps2, 0.0)
-    return plan(route_ne, lim).duration_s
+    pts = _clean(route_ne)
+    if arrive_within_m <= 0.0 or len(pts) < 2:
+        return plan(pts, lim).duration_s
+    cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+    end = cum[-1] - arrive_within_m
+    if end <= 1e-9:
+        return 0.0
+    k = int(np.searchsorted(cum, end, side="right"))
+    cut = pts[k - 1] + (pts[k] - pts[k - 1]) * (end - cum[k - 1]) / (cum[k] - cum[k - 1])
+    return plan(np.vstack([pts[:k], cut]), lim, stop_at_end=False).duration_s
 
 
 def straight_bound_s(length_m: float, speed_mps: float, accel_mps2: float) -> float:

@@ -140,3 +140,12 @@ def test_an_integer_speed_plans_as_its_float():
     a, b = plan(route, Limits(5, 2, 2)), plan(route, Limits(5.0, 2.0, 2.0))
     assert np.allclose(a.v_mps, b.v_mps) and a.duration_s == pytest.approx(b.duration_s)
     assert a.duration_s < 60.0 and np.all(a.v_mps[1:-1] > 0.0)
+
+
+def test_the_bound_to_an_acceptance_radius_is_the_straight_run_without_the_last_stop():
+    """A flight arrives within its acceptance radius, still moving: its bound runs to that point
+    at whatever speed — 99 m from rest at 5 m/s, 2.5 m/s²: 2 s to speed (5 m), 94 m at 5 m/s."""
+    route = np.array([[0.0, 0.0], [100.0, 0.0]])
+    assert time_optimal_s(route, Limits(5.0, 2.5, 2.5), arrive_within_m=1.0) == pytest.approx(2.0 + 94.0 / 5.0, rel=1e-3)
+    assert time_optimal_s(route, Limits(5.0, 2.5, 2.5)) == pytest.approx(straight_bound_s(100.0, 5.0, 2.5), rel=1e-3)
+    assert time_optimal_s(route, Limits(5.0, 2.5, 2.5), arrive_within_m=150.0) == 0.0
