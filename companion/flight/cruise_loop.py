@@ -166,10 +166,7 @@ async def cruise(pl: Cruising, goal: np.ndarray, alt_m: float, pace: Pace) -> st
                 return "no clear carrot"  # inside the margin: the step-by-step loop's escape rule
             # the vehicle went wide of the route (a lag, a gust): plan afresh from where it is,
             # still flying towards the target streamed last (checked when it was streamed)
-            route, rerouted_s = RouteAhead(p), now
-            pl.result.route_restarts.append((len(pl.result.targets_ne), [float(x) for x in p]))
-            course = _Course(route, governor.limits(limits), now, v_start_mps=float(np.hypot(*vel)),
-                             position_gain=cc.position_gain)
+            route, course, rerouted_s = *_afresh(pl, p, governor.limits(limits), now, float(np.hypot(*vel))), now
             await asyncio.sleep(period)
             continue
         target, tvel, log = pick
@@ -182,13 +179,20 @@ async def cruise(pl: Cruising, goal: np.ndarray, alt_m: float, pace: Pace) -> st
                 return "route blocked"
             # the planner found no step from the route's end: at rest there, plan from here
             if float(np.hypot(*vel)) < 0.5:
-                route = RouteAhead(p)
-                pl.result.route_restarts.append((len(pl.result.targets_ne), [float(x) for x in p]))
-                course = _Course(route, governor.limits(limits), v.vehicle_time_s(), position_gain=cc.position_gain)
+                route, course = _afresh(pl, p, governor.limits(limits), v.vehicle_time_s())
         reason = pl.stuck.stuck_reason()
         if reason is not None:
             return f"stuck: {reason}"
         await asyncio.sleep(period)
+
+
+def _afresh(pl: Cruising, p: np.ndarray, limits: Limits, now_s: float, v_start_mps: float = 0.0
+            ) -> tuple[RouteAhead, _Course]:
+    """A route planned afresh from the vehicle's position ``p`` and its course; the result
+    records the restart (the route flown drops what was planned beyond it: bench_cruise.route_of)."""
+    pl.result.route_restarts.append((len(pl.result.targets_ne), [float(x) for x in p]))
+    route = RouteAhead(p)
+    return route, _Course(route, limits, now_s, v_start_mps, pl.cfg.cruise.position_gain)
 
 
 def trajectory_limits(pace: Pace, feed_forward: bool, wind_accel_mps2: float = 0.0) -> Limits:
