@@ -47,7 +47,7 @@ from companion.flight.mission_result import LEFT_GROUND_M, MissionResult
 from companion.flight.plan_loop import PlanLoop
 from companion.flight.speed_setting import set_pace
 from companion.flight.vehicle import SettleRule
-from companion.flight.wind_guard import wind_guard
+from companion.flight.wind_guard import land_in_wind, wind_guard
 from companion.geo.frames import LocalFrame
 from companion.planning.planner import check_scenario, path_length
 
@@ -114,7 +114,7 @@ class MissionRunner(PlanLoop):
                     tg.create_task(guard(v, self.watch, self.cfg.failsafe, on_event=self._event, time_scale=self.cfg.time_scale),
                                    name="failsafe-guard"),
                     tg.create_task(self._record(), name="track-recorder"),
-                    tg.create_task(wind_guard(v, self._event, self.watch.own_mode_change, self.cfg.time_scale),
+                    tg.create_task(wind_guard(v, self._event, self.cfg.time_scale),
                                    name="wind-guard"),
                 ]
                 if self.cfg.status:
@@ -185,15 +185,15 @@ class MissionRunner(PlanLoop):
             log.warning("hold after %s failed: %s", type(err).__name__, exc)
 
     async def _land_in_wind(self) -> None:
-        """A wind beyond the vehicle's limit: the wind guard switched to LAND; wait for the
-        touchdown (LAND again if the switch did not take)."""
+        """A wind beyond the vehicle's limit: down where it is, fast (wind_guard.land_in_wind), and
+        wait for the touchdown."""
         v = self.vehicle
         if not (v.state.armed and not v.is_landed()):
             return
-        self.watch.own_mode_change()
+        self.watch.own_mode_change()  # our own LAND is not a takeover
         try:
             async with asyncio.timeout(max(120.0 / self.cfg.time_scale, 10.0)):
-                await v.land()
+                await land_in_wind(v, self._event, self.cfg.rate_hz * self.cfg.time_scale, self.cfg.time_scale)
         except Exception as exc:  # the flight's error is reported, not the failed landing
             log.warning("landing in wind failed: %s", exc)
 

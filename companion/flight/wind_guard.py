@@ -1,13 +1,19 @@
-"""The wind guard: one task of the flight that watches for a wind the vehicle cannot fly against.
+"""The wind guard: one task of the flight that watches for a wind the vehicle cannot fly against,
+and the landing that answers it.
 
 Every ``poll_s`` of vehicle time it hands the vehicle's lean (ATTITUDE), velocity, position and
 the target it is streaming to :class:`~companion.flight.wind_watch.WindWatch`. A strong wind is
 told once (the flight log and the ground station: "Beeline: strong wind: leaning 22° of its
 30° limit"). A wind the vehicle loses ground to at its tilt limit ends the flight: the guard
-raises :class:`~companion.flight.errors.WindBeyondLimit` and the flight lands the vehicle where
-it is — on the autopilots' LAND it descends, and near the ground the wind is weaker (SITL's
-SIM_WIND_T profile scales it by √(alt / SIM_WIND_T_ALT)) — before the drift takes it into a zone
-or out of the operating area. The tilt limit is the vehicle's own (ANGLE_MAX, MPC_TILTMAX_AIR).
+raises :class:`~companion.flight.errors.WindBeyondLimit` and :func:`land_in_wind` brings the
+vehicle down where it is, before the drift takes it into a zone or out of the operating area.
+Near the ground the wind is weaker (SITL's SIM_WIND_T profile scales it by √(alt / SIM_WIND_T_ALT)),
+so the way down is taken fast: in the guided mode, holding the point where the wind won (the
+autopilot leans into the wind towards it), down to ``WIND_DESCENT_FLOOR_M`` at the vehicle's own
+descent limit (ArduCopter WPNAV_SPEED_DN, 1.5 m/s; PX4 MPC_Z_VEL_MAX_DN), then LAND. Both LANDs
+alone are slow from a low cruise: ArduCopter descends at LAND_SPEED (0.5 m/s) below LAND_ALT_LOW
+(10 m), PX4 at MPC_LAND_SPEED (0.7 m/s) — 20 s at the full wind from 10 m, against ~5 s.
+The tilt limit is the vehicle's own (ANGLE_MAX, MPC_TILTMAX_AIR).
 """
 
 from __future__ import annotations
@@ -20,7 +26,7 @@ from collections.abc import Callable
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
-from companion.flight.errors import WindBeyondLimit
+from companion.flight.errors import NotReady, WindBeyondLimit
 from companion.flight.speed_setting import read_param
 from companion.flight.wind_watch import WindWatch, WindWatchConfig
 
@@ -28,6 +34,11 @@ log = logging.getLogger("companion.flight.mission")
 
 #: ATTITUDE at 10 Hz: the lean the watch needs (vehicle time).
 ATTITUDE_INTERVAL_US = 100_000.0
+#: The altitude above home (m) the guided descent out of a wind stops at, for LAND to take over:
+#: low enough that the wind there is about half its speed at 10 m, high enough above a flat site's
+#: ground for the descent's own stop (home-relative: the zones, the flight and both autopilots'
+#: LAND_ALT_LOW / MPC_LAND_ALT* are home-relative too).
+WIND_DESCENT_FLOOR_M = 3.0
 #: The tilt parameter (name, scale to degrees, default degrees) of each dialect.
 TILT_PARAMS = {"ardupilot": ("ANGLE_MAX", 0.01, 30.0), "px4": ("MPC_TILTMAX_AIR", 1.0, 45.0)}
 
@@ -40,11 +51,9 @@ async def read_tilt_limit_rad(vehicle, timeout_s: float) -> float:
     return math.radians(deg)
 
 
-async def wind_guard(vehicle, on_event: Callable[..., None], own_mode_change: Callable[[], None],
-                     time_scale: float = 1.0, poll_s: float = 0.1) -> None:
-    """The task: reads the tilt limit; when the wind wins, switches the vehicle to LAND (while the
-    flight's setpoint stream still runs, so PX4 leaves OFFBOARD for LAND, not for its offboard-loss
-    failsafe) and raises :class:`WindBeyondLimit`; runs until cancelled."""
+async def wind_guard(vehicle, on_event: Callable[..., None], time_scale: float = 1.0, poll_s: float = 0.1) -> None:
+    """The task: reads the tilt limit; when the wind wins, raises :class:`WindBeyondLimit` (the
+    flight then calls :func:`land_in_wind`); runs until cancelled."""
     limit = await read_tilt_limit_rad(vehicle, max(1.0 / time_scale, 0.5))
     # the lean comes in ATTITUDE, which ArduCopter streams on a link only at its SRn_EXTRA1 rate
     # (SITL's companion port sent none): ask for it at 10 Hz; a vehicle that refuses is logged
@@ -71,10 +80,36 @@ async def wind_guard(vehicle, on_event: Callable[..., None], own_mode_change: Ca
             continue
         on_event("wind_beyond_limit", **fields)
         log.error("%s: landing where it is", verdict.describe())
-        own_mode_change()  # our own LAND is not a takeover
-        try:
-            async with asyncio.timeout(max(10.0 / time_scale, 2.0)):
-                await vehicle.leave_guided(vehicle.dialect.land_mode)
-        except Exception as exc:  # the landing is retried by the flight's error path
-            log.warning("LAND in wind: %s", exc)
         raise WindBeyondLimit(f"{verdict.describe()}: landing where it is")
+
+
+async def land_in_wind(vehicle, on_event: Callable[..., None], rate_hz: float, time_scale: float = 1.0,
+                       floor_m: float = WIND_DESCENT_FLOOR_M) -> None:
+    """Bring the vehicle down where it is after :class:`WindBeyondLimit` (the flight's tasks have
+    ended): while the companion still commands the guided mode above ``floor_m`` + 1 m, stream the
+    point it is at, at ``floor_m`` above home, until it is down there (or as long as that descent
+    takes at 0.5 m/s, plus 5 s); then LAND — switched while the stream still runs, so PX4 leaves
+    OFFBOARD for LAND, not for its offboard-loss failsafe — and wait for the touchdown. Bounded by
+    the caller's timeout."""
+    guided = vehicle.dialect.guided_mode
+    alt = vehicle.altitude_m()
+    if not (vehicle.commanding and vehicle.state.mode == guided and alt > floor_m + 1.0):
+        await vehicle.land()
+        return
+    here = vehicle.position_ne()
+    vehicle.set_setpoint(here, floor_m)
+    on_event("wind_descent", from_alt_m=round(alt, 1), to_alt_m=floor_m, at_ne=[round(float(x), 2) for x in here])
+    log.warning("descending to %.0f m out of the wind, holding (%.1f, %.1f), then LAND", floor_m, *here)
+    async with asyncio.TaskGroup() as tg:
+        stream = tg.create_task(vehicle.stream_setpoints(rate_hz), name="setpoint-streamer: wind descent")
+        try:
+            try:
+                await vehicle.wait_until(
+                    lambda: vehicle.altitude_m() <= floor_m + 0.5 or not vehicle.commanding
+                    or vehicle.state.mode != guided, ((alt - floor_m) / 0.5 + 5.0) / time_scale,
+                    f"descent to {floor_m:g} m")
+            except NotReady as exc:
+                log.warning("%s: landing from %.1f m", exc, vehicle.altitude_m())
+            await vehicle.land()
+        finally:
+            stream.cancel()

@@ -1,6 +1,8 @@
 """Flights in wind against the mock over UDP (issue 24): 8 m/s from the east is flown on both
 dialects without a fallback or a breach, the strong wind told; 12 m/s overpowers ArduCopter at
-its 30° limit and the flight lands at once (exit 12), keeping every zone and the area."""
+its 30° limit and the flight comes down at once (exit 12): a guided descent at the vehicle's own
+descent limit to 3 m, holding the point where the wind won, then LAND — keeping every zone and the
+area."""
 
 from __future__ import annotations
 
@@ -44,3 +46,7 @@ async def test_a_wind_beyond_the_tilt_limit_lands_the_vehicle_before_it_is_blown
     (verdict,) = _events(res, "wind_beyond_limit")
     assert verdict["tilt_deg"] >= 27.0 and verdict["limit_deg"] == pytest.approx(30.0)
     assert res.flight.left_ground
+    (descent,) = _events(res, "wind_descent")  # LAND alone: 0.5 m/s below 10 m, twice the drift
+    assert descent["from_alt_m"] > 8.0 and descent["to_alt_m"] == pytest.approx(3.0)
+    modes = [e["mode"] for e in _events(res, "autopilot_mode")]
+    assert modes[-1] == "LAND" and res.track_ned[-1, 2] > -0.3  # landed
