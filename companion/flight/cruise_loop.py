@@ -150,7 +150,8 @@ async def cruise(pl: Cruising, goal: np.ndarray, alt_m: float, pace: Pace) -> st
             course.stale = True
         route.project(p)
         vel = np.asarray(v.state.velocity_ned[:2], dtype=float)
-        governor.observe(pl, course, limits, v.state.tilt_rad, float(np.hypot(*vel)), v.vehicle_time_s())
+        governor.observe(pl, course, limits, v.state.tilt_rad, float(np.hypot(*vel)), v.vehicle_time_s(),
+                         course.planned_speed_at_vehicle(), float(np.hypot(*(route.points_at(np.array([route.s]))[0] - p))))
         local = near.of(pl.obstacles, p)
         course.update(pl, local, budget, v.vehicle_time_s(), vel)
         pick: tuple[np.ndarray, np.ndarray | None, dict] | None
@@ -230,7 +231,19 @@ class LeanGovernor:
     (+0.5 m/s): a saturated position loop has nothing left to hold the route with (8 m/s from the
     east saturated ArduCopter's 30° at 3 m/s into it, and it went on straight into a zone). Once
     the lean is back below half-way between the hover's (the wind alone) and the limit, the speed
-    comes back 0.5 m/s per second. Owns its state."""
+    comes back 0.5 m/s per second. Owns its state.
+
+    "Asked" is the speed the trajectory plans where the vehicle is, not the cruise speed: a vehicle
+    accelerating on its profile, or cruising fast in calm air, leans at its limit too (PX4 SIH at
+    10 m/s: 45° of 45°, its drag; ArduCopter 29–30° of 30°) and is not behind — governed on the
+    cruise speed, calm 10 m/s flights on both SITLs were slowed 3–14 times and peaked at 7 m/s.
+    A saturated vehicle can also keep its speed along the route and lose it across: into a wind
+    its airspeed, so its drag, grows with its ground speed (8 m/s from the east, flying east-north-east
+    at 2.8 m/s on the mock ArduCopter: 6 m off the route into a zone at its planned speed). Off the
+    route by more than ``OFF_ROUTE_M`` at the lean limit, the speed comes down 0.5 m/s below the
+    ground speed, once a second, to free lean for the way back."""
+
+    OFF_ROUTE_M = 1.0
 
     DOWN = 0.85
 
@@ -247,21 +260,29 @@ class LeanGovernor:
         return replace(limits, speed_mps=self.speed_mps)
 
     def observe(self, pl: Cruising, course: _Course, limits: Limits, tilt_rad: float | None, ground_mps: float,
-                now_s: float) -> None:
+                now_s: float, planned_mps: float | None = None, off_route_m: float = 0.0) -> None:
+        """One sample: the lean (rad), the ground speed (m/s), ``planned_mps`` the trajectory's
+        speed at the vehicle's projection (None: not planned yet — the governed or cruise speed)
+        and ``off_route_m`` the vehicle's distance from that projection."""
         lim = self.tilt_limit_rad
         if lim is None or tilt_rad is None or now_s - self._changed_s < 1.0:
             return
         current = self.speed_mps if self.speed_mps is not None else limits.speed_mps
-        if tilt_rad >= self.DOWN * lim and current > ground_mps + 0.5:
-            self.speed_mps = max(1.0, ground_mps + 0.5)
+        asked = current if planned_mps is None else min(current, planned_mps)
+        saturated = tilt_rad >= self.DOWN * lim
+        if saturated and off_route_m > self.OFF_ROUTE_M and current > 1.0:
+            self.speed_mps, why = max(1.0, min(current, ground_mps) - 0.5), "off route"
+        elif saturated and asked > ground_mps + 0.5:
+            self.speed_mps, why = max(1.0, ground_mps + 0.5), "behind"
         elif self.up_rad is not None and tilt_rad < self.up_rad and self.speed_mps is not None:
-            self.speed_mps = None if current + 0.5 >= limits.speed_mps else current + 0.5
+            self.speed_mps, why = (None if current + 0.5 >= limits.speed_mps else current + 0.5), "lean back"
         else:
             return
         self._changed_s = now_s
         course.retune(self.limits(limits))
         pl.flog.write("event", event="wind_pace", speed_mps=round(self.speed_mps or limits.speed_mps, 2),
-                      tilt_deg=round(math.degrees(tilt_rad), 1))
+                      tilt_deg=round(math.degrees(tilt_rad), 1), why=why, ground_mps=round(ground_mps, 2),
+                      off_route_m=round(off_route_m, 2))
 
 
 class _Course:
@@ -281,6 +302,10 @@ class _Course:
         self.v_start = min(v_start_mps, limits.speed_mps)
         self.traj: Trajectory | None = None
         self.stale = True
+
+    def planned_speed_at_vehicle(self) -> float | None:
+        """The trajectory's speed (m/s) at the vehicle's projection on the route; None before one is planned."""
+        return None if self.traj is None else float(self.traj.speed_at(self.route.s))
 
     def retune(self, limits: Limits) -> None:
         """Fly the rest under ``limits`` (rebuilt at the next update, from the speed flown now)."""

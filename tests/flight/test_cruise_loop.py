@@ -9,6 +9,7 @@ import math
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 from shapely.geometry import LineString, box
 
 from companion.flight.cruise import Pace
@@ -194,3 +195,48 @@ def test_the_lean_governor_slows_a_saturated_vehicle_and_gives_the_speed_back():
         g.observe(pl, course, lim, math.radians(24.0), 3.0, 2.0 + k)  # below half-way from 22° to 30°
         assert tuned[-1].speed_mps == want
     assert g.speed_mps is None and LeanGovernor(None).limits(lim) is lim
+
+
+def test_the_lean_governor_leaves_a_vehicle_on_its_planned_speed_alone():
+    """At its tilt limit but as fast as the trajectory plans where it is (accelerating, or fast in
+    calm air: PX4 SIH cruises 10 m/s at 45° of 45°), the vehicle is not behind: nothing governed;
+    behind the planned speed at the same lean, it is."""
+    import math
+
+    from companion.flight.cruise_loop import LeanGovernor
+    from companion.flight.trajectory import Limits
+
+    tuned = []
+    course = SimpleNamespace(retune=tuned.append)
+    pl = SimpleNamespace(flog=SimpleNamespace(write=lambda *a, **k: None))
+    lim = Limits(10.0, 2.5, 2.5, 1.0)
+    g = LeanGovernor(math.radians(45.0))
+    for k, (ground, planned) in enumerate(((4.0, 4.2), (6.5, 6.8), (9.8, 10.0))):
+        g.observe(pl, course, lim, math.radians(44.0), ground, float(k), planned_mps=planned)
+    assert tuned == [] and g.speed_mps is None
+    g.observe(pl, course, lim, math.radians(44.0), 6.0, 5.0, planned_mps=10.0)
+    assert tuned[-1].speed_mps == 6.5
+
+
+def test_the_lean_governor_slows_a_saturated_vehicle_blown_off_its_route():
+    """On its planned speed along the route but pushed 3 m across it at the lean limit (into a wind
+    the airspeed, so the drag, grows with the ground speed): slower, once a second, to 1 m/s at
+    least; off the route below the lean limit, or near the route, nothing."""
+    import math
+
+    from companion.flight.cruise_loop import LeanGovernor
+    from companion.flight.trajectory import Limits
+
+    tuned = []
+    course = SimpleNamespace(retune=tuned.append)
+    pl = SimpleNamespace(flog=SimpleNamespace(write=lambda *a, **k: None))
+    lim = Limits(5.0, 2.0, 2.0, 3.0)
+    g = LeanGovernor(math.radians(30.0), hover_tilt_rad=math.radians(22.0))
+    g.observe(pl, course, lim, math.radians(29.5), 2.8, 0.0, planned_mps=2.8, off_route_m=0.6)
+    g.observe(pl, course, lim, math.radians(20.0), 2.8, 1.0, planned_mps=2.8, off_route_m=3.0)
+    assert tuned == []
+    g.observe(pl, course, lim, math.radians(29.5), 2.8, 2.0, planned_mps=2.8, off_route_m=3.0)
+    assert tuned[-1].speed_mps == pytest.approx(2.3)
+    for k in range(4):
+        g.observe(pl, course, lim, math.radians(29.5), 2.8, 3.0 + k, planned_mps=2.3, off_route_m=3.0)
+    assert tuned[-1].speed_mps == 1.0 and len(tuned) == 4

@@ -20,14 +20,9 @@ def _events(res, name: str) -> list[dict]:
     return [e for e in res.flight.events if e.get("event") == name]
 
 
-@pytest.mark.parametrize("dialect", [
-    # known defect (issue 24, open): in a steady 8 m/s from the east the mock ArduCopter, at its 30°
-    # limit past map #1's zone at (66-74, 50-55), still enters it in about 1 flight of 10 under load
-    # (ArduCopter SITL's own 8 m/s flights kept 2.12-2.83 m of every zone); the lean governor made it rarer
-    pytest.param("ardupilot", marks=pytest.mark.xfail(reason="issue 24: 8 m/s on the mock ArduCopter, "
-                                                             "an occasional zone entry at the tilt limit",
-                                                      strict=False)),
-    "px4"])
+# the mock ArduCopter at its 30° limit past map #1's zone at (66-74, 50-55) entered it in about 1
+# flight of 10 until the lean governor also slowed a vehicle blown across its route (32 of 32 clear since)
+@pytest.mark.parametrize("dialect", ["ardupilot", "px4"])
 async def test_a_strong_wind_is_flown_and_told(dialect, map1):
     res = await run_demo(map1, dialect, speedup(dialect), mission_cfg=mission_cfg(dialect),
                          vehicle_overrides={"wind": WindConfig(8.0, 90.0)})
