@@ -240,10 +240,14 @@ class LeanGovernor:
     A saturated vehicle can also keep its speed along the route and lose it across: into a wind
     its airspeed, so its drag, grows with its ground speed (8 m/s from the east, flying east-north-east
     at 2.8 m/s on the mock ArduCopter: 6 m off the route into a zone at its planned speed). Off the
-    route by more than ``OFF_ROUTE_M`` at the lean limit, the speed comes down 0.5 m/s below the
-    ground speed, once a second, to free lean for the way back."""
+    route by more than ``OFF_ROUTE_M`` at the lean limit in a wind (the hover leaned at least
+    ``WINDY_HOVER`` of the limit), the speed comes down 0.5 m/s below the ground speed, once a
+    second, to free lean for the way back. Not in calm air: there a fast vehicle at its limit
+    strays 1–2.4 m in a corner and is back at once (PX4 SITL at 10 m/s, slowed twice, took 19.8 s
+    instead of 15.2)."""
 
     OFF_ROUTE_M = 1.0
+    WINDY_HOVER = 1.0 / 3.0
 
     DOWN = 0.85
 
@@ -251,6 +255,7 @@ class LeanGovernor:
         self.tilt_limit_rad = tilt_limit_rad
         self.up_rad = None if tilt_limit_rad is None else max(0.7 * tilt_limit_rad,
                                                               0.5 * (hover_tilt_rad + tilt_limit_rad))
+        self.windy = tilt_limit_rad is not None and hover_tilt_rad >= self.WINDY_HOVER * tilt_limit_rad
         self.speed_mps: float | None = None   # the governed speed (None: the cruise speed)
         self._changed_s = -math.inf
 
@@ -270,7 +275,7 @@ class LeanGovernor:
         current = self.speed_mps if self.speed_mps is not None else limits.speed_mps
         asked = current if planned_mps is None else min(current, planned_mps)
         saturated = tilt_rad >= self.DOWN * lim
-        if saturated and off_route_m > self.OFF_ROUTE_M and current > 1.0:
+        if saturated and self.windy and off_route_m > self.OFF_ROUTE_M and current > 1.0:
             self.speed_mps, why = max(1.0, min(current, ground_mps) - 0.5), "off route"
         elif saturated and asked > ground_mps + 0.5:
             self.speed_mps, why = max(1.0, ground_mps + 0.5), "behind"

@@ -221,7 +221,7 @@ def test_the_lean_governor_leaves_a_vehicle_on_its_planned_speed_alone():
 def test_the_lean_governor_slows_a_saturated_vehicle_blown_off_its_route():
     """On its planned speed along the route but pushed 3 m across it at the lean limit (into a wind
     the airspeed, so the drag, grows with the ground speed): slower, once a second, to 1 m/s at
-    least; off the route below the lean limit, or near the route, nothing."""
+    least; off the route below the lean limit, or near the route, or in calm air, nothing."""
     import math
 
     from companion.flight.cruise_loop import LeanGovernor
@@ -240,3 +240,7 @@ def test_the_lean_governor_slows_a_saturated_vehicle_blown_off_its_route():
     for k in range(4):
         g.observe(pl, course, lim, math.radians(29.5), 2.8, 3.0 + k, planned_mps=2.3, off_route_m=3.0)
     assert tuned[-1].speed_mps == 1.0 and len(tuned) == 4
+    calm = LeanGovernor(math.radians(45.0), hover_tilt_rad=math.radians(1.0))  # PX4 in a calm corner at 10 m/s
+    calm.observe(pl, course, Limits(10.0, 3.0, 3.0, 1.0), math.radians(44.0), 6.0, 10.0, planned_mps=6.0,
+                 off_route_m=2.4)
+    assert len(tuned) == 4 and calm.speed_mps is None
