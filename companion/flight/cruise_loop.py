@@ -240,11 +240,15 @@ class LeanGovernor:
     A saturated vehicle can also keep its speed along the route and lose it across: into a wind
     its airspeed, so its drag, grows with its ground speed (8 m/s from the east, flying east-north-east
     at 2.8 m/s on the mock ArduCopter: 6 m off the route into a zone at its planned speed). Off the
-    route by more than ``OFF_ROUTE_M`` at the lean limit in a wind (the hover leaned at least
-    ``WINDY_HOVER`` of the limit), the speed comes down 0.5 m/s below the ground speed, once a
-    second, to free lean for the way back. Not in calm air: there a fast vehicle at its limit
-    strays 1–2.4 m in a corner and is back at once (PX4 SITL at 10 m/s, slowed twice, took 19.8 s
-    instead of 15.2)."""
+    route by more than ``OFF_ROUTE_M`` at the lean limit, the speed comes down 0.5 m/s below the
+    ground speed, once a second, to free lean for the way back.
+
+    All of it only in a wind: the hover before the cruise leaned at least ``WINDY_HOVER`` of the
+    limit (8 m/s took ArduCopter 22° of 30°). In calm air the trajectory is planned within the
+    autopilot's own limits and a vehicle at its lean limit is accelerating, braking or turning as
+    hard as it may: PX4 SITL at 10 m/s, behind its profile by 0.5 m/s as it sped up and 1–2.4 m
+    wide in corners, was governed down to 4.5 m/s and took 11 s to get the speed back (map #2:
+    19.8–20.2 s, against 15.2 s)."""
 
     OFF_ROUTE_M = 1.0
     WINDY_HOVER = 1.0 / 3.0
@@ -270,12 +274,12 @@ class LeanGovernor:
         speed at the vehicle's projection (None: not planned yet — the governed or cruise speed)
         and ``off_route_m`` the vehicle's distance from that projection."""
         lim = self.tilt_limit_rad
-        if lim is None or tilt_rad is None or now_s - self._changed_s < 1.0:
+        if lim is None or tilt_rad is None or not self.windy or now_s - self._changed_s < 1.0:
             return
         current = self.speed_mps if self.speed_mps is not None else limits.speed_mps
         asked = current if planned_mps is None else min(current, planned_mps)
         saturated = tilt_rad >= self.DOWN * lim
-        if saturated and self.windy and off_route_m > self.OFF_ROUTE_M and current > 1.0:
+        if saturated and off_route_m > self.OFF_ROUTE_M and current > 1.0:
             self.speed_mps, why = max(1.0, min(current, ground_mps) - 0.5), "off route"
         elif saturated and asked > ground_mps + 0.5:
             self.speed_mps, why = max(1.0, ground_mps + 0.5), "behind"

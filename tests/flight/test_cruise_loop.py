@@ -198,9 +198,9 @@ def test_the_lean_governor_slows_a_saturated_vehicle_and_gives_the_speed_back():
 
 
 def test_the_lean_governor_leaves_a_vehicle_on_its_planned_speed_alone():
-    """At its tilt limit but as fast as the trajectory plans where it is (accelerating, or fast in
-    calm air: PX4 SIH cruises 10 m/s at 45° of 45°), the vehicle is not behind: nothing governed;
-    behind the planned speed at the same lean, it is."""
+    """In a wind, at its tilt limit but as fast as the trajectory plans where it is (accelerating),
+    the vehicle is not behind: nothing governed; behind the planned speed at the same lean, it is.
+    In calm air (PX4 SIH cruises 10 m/s at 45° of 45°) nothing is governed at all."""
     import math
 
     from companion.flight.cruise_loop import LeanGovernor
@@ -210,12 +210,15 @@ def test_the_lean_governor_leaves_a_vehicle_on_its_planned_speed_alone():
     course = SimpleNamespace(retune=tuned.append)
     pl = SimpleNamespace(flog=SimpleNamespace(write=lambda *a, **k: None))
     lim = Limits(10.0, 2.5, 2.5, 1.0)
-    g = LeanGovernor(math.radians(45.0))
+    g = LeanGovernor(math.radians(45.0), hover_tilt_rad=math.radians(20.0))
     for k, (ground, planned) in enumerate(((4.0, 4.2), (6.5, 6.8), (9.8, 10.0))):
         g.observe(pl, course, lim, math.radians(44.0), ground, float(k), planned_mps=planned)
     assert tuned == [] and g.speed_mps is None
     g.observe(pl, course, lim, math.radians(44.0), 6.0, 5.0, planned_mps=10.0)
     assert tuned[-1].speed_mps == 6.5
+    calm = LeanGovernor(math.radians(45.0), hover_tilt_rad=math.radians(1.0))
+    calm.observe(pl, course, lim, math.radians(44.0), 4.0, 10.0, planned_mps=10.0)
+    assert len(tuned) == 1 and calm.speed_mps is None
 
 
 def test_the_lean_governor_slows_a_saturated_vehicle_blown_off_its_route():
