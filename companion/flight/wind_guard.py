@@ -39,6 +39,10 @@ ATTITUDE_INTERVAL_US = 100_000.0
 #: ground for the descent's own stop (home-relative: the zones, the flight and both autopilots'
 #: LAND_ALT_LOW / MPC_LAND_ALT* are home-relative too).
 WIND_DESCENT_FLOOR_M = 3.0
+#: At the floor the vehicle is given up to ``BACK_OVER_WAIT_S`` (vehicle s) to get back within
+#: ``BACK_OVER_M`` of the point where the wind won before LAND.
+BACK_OVER_M = 1.0
+BACK_OVER_WAIT_S = 10.0
 #: The tilt parameter (name, scale to degrees, default degrees) of each dialect.
 TILT_PARAMS = {"ardupilot": ("ANGLE_MAX", 0.01, 30.0), "px4": ("MPC_TILTMAX_AIR", 1.0, 45.0)}
 
@@ -88,7 +92,7 @@ async def land_in_wind(vehicle, on_event: Callable[..., None], rate_hz: float, t
     """Bring the vehicle down where it is after :class:`WindBeyondLimit` (the flight's tasks have
     ended): while the companion still commands the guided mode above ``floor_m`` + 1 m, stream the
     point it is at, at ``floor_m`` above home, until it is down there (or as long as that descent
-    takes at 0.5 m/s, plus 5 s); then LAND — switched while the stream still runs, so PX4 leaves
+    takes at 0.5 m/s, plus 5 s) and back over the point (``BACK_OVER_WAIT_S`` at most); then LAND — switched while the stream still runs, so PX4 leaves
     OFFBOARD for LAND, not for its offboard-loss failsafe — and wait for the touchdown. Bounded by
     the caller's timeout."""
     guided = vehicle.dialect.guided_mode
@@ -108,8 +112,14 @@ async def land_in_wind(vehicle, on_event: Callable[..., None], rate_hz: float, t
                     lambda: vehicle.altitude_m() <= floor_m + 0.5 or not vehicle.commanding
                     or vehicle.state.mode != guided, ((alt - floor_m) / 0.5 + 5.0) / time_scale,
                     f"descent to {floor_m:g} m")
+                # near the ground the wind is weaker: back over the point, so LAND (which lands
+                # where it is switched) does not touch down where the descent drifted to
+                await vehicle.wait_until(
+                    lambda: float(np.hypot(*(vehicle.position_ne() - here))) <= BACK_OVER_M or not vehicle.commanding
+                    or vehicle.state.mode != guided, BACK_OVER_WAIT_S / time_scale, "back over the landing point")
             except NotReady as exc:
-                log.warning("%s: landing from %.1f m", exc, vehicle.altitude_m())
+                log.warning("%s: landing from %.1f m, %.1f m off the point", exc, vehicle.altitude_m(),
+                            float(np.hypot(*(vehicle.position_ne() - here))))
             await vehicle.land()
         finally:
             stream.cancel()
