@@ -63,6 +63,8 @@ def workdir(tmp_path, monkeypatch) -> Path:
     (["--out", "missing/dir/m.plan"], ["--out", "missing/dir", "does not exist"]),
     (["--plot", "missing/dir/p.png"], ["--plot", "missing/dir", "does not exist"]),
     (["--out", "."], ["--out"]),
+    (["--alt", "1e9"], ["--alt", "(0, 1000]"]),  # was written into the mission (issue 28)
+    (["--alt", "-5"], ["--alt", "(0, 1000]"]),
     (["--bees", "abc"], ["--bees"]),          # click's own error: one line too, not a box
     (["--no-such-option"], ["--no-such-option"]),
 ])
@@ -84,6 +86,17 @@ def test_plan_refuses_more_zones_than_the_planner_takes_with_the_number(workdir,
                              "obstacles": obstacles}))
     code, lines, _ = run_main(["plan", str(p), "--out", "m.plan"], capsys)
     assert_one_line(code, lines, str(p), f"{n} zones", str(MAX_OBSTACLES))
+    assert listing(workdir) == set()
+
+
+def test_a_scenario_reaching_beyond_the_local_frame_is_refused_with_its_bounds(workdir, capsys):
+    """Bounds 1e12 m wide ended in numpy's "array is too big" traceback (issue 28): now one line
+    naming the file and 'bounds', nothing written."""
+    p = workdir.parent / "huge.json"
+    p.write_text(json.dumps({"frame": "local_ned", "bounds": [0, 0, 1e12, 1e12], "start": [15, 15], "goal": [60, 60],
+                             "obstacles": [[30, 30, 40, 40]]}))
+    code, lines, _ = run_main(["plan", str(p), "--out", "m.plan"], capsys)
+    assert_one_line(code, lines, str(p), "bounds", "1000 km")
     assert listing(workdir) == set()
 
 

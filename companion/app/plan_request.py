@@ -4,7 +4,6 @@ config — validated before anything is planned or written."""
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -79,8 +78,10 @@ def prepare_stops(req: PlanRequest) -> tuple[FenceSet, ObstacleSet, np.ndarray, 
         raise ConfigError(f"--out {req.out}: use a .plan, .waypoints or .geojson file")
     if req.plot is not None and not req.plot.lower().endswith(".png"):
         raise ConfigError(f"--plot {req.plot}: use a .png file")
-    if req.alt is not None and not (isinstance(req.alt, (int, float)) and math.isfinite(req.alt)):
-        raise ConfigError(f"--alt must be finite, got {req.alt!r}")
+    if req.alt is not None:  # the altitude written into the mission: the same range a flight takes
+        from companion.flight.fly_input import ALT_RANGE_M, check_range
+
+        check_range(req.alt, "--alt", *ALT_RANGE_M, unit="m")
     check_seed(req.seed)
     for option, path in (("--out", req.out), ("--plot", req.plot), ("--out", fence_sibling(req.out))):
         if path is not None:

@@ -43,6 +43,9 @@ _CELLS = 10  # lattice cells per region side
 #: Above this many known zones h comes from the sparse route cache, not the dense graph (whose
 #: build takes 0.2 s and 45 MB at 100 rectangles, 0.8 s and 350 MB at 200: docs/benchmarks.md).
 DENSE_MAX_ZONES = 100
+#: The most lattice values cached over the operating area (8 bytes each: 32 MB); a larger area at
+#: this lattice step is planned without reuse (a 1e12 m scenario asked for an array too big to exist)
+CACHE_MAX_CELLS = 4_000_000
 #: The goal term of a point from which no known route reaches the goal is this + f1,
 #: metres. It must stay finite (cABC's fitness 1/(1+Φ) and Deb's rules need real numbers) and
 #: exceed any real route on a map (a 1000 km route is 1e6 m), so a reachable candidate always
@@ -260,12 +263,13 @@ class CostToGo:
             cache = self._cache.get(step)
             if cache is None:
                 b = np.asarray(self.bounds, dtype=float)
-                shape = (int(math.ceil((b[2] - b[0]) / step)) + 2, int(math.ceil((b[3] - b[1]) / step)) + 2)
-                cache = self._cache[step] = np.full(shape, np.nan)
+                rows, cols = math.ceil((b[2] - b[0]) / step) + 2, math.ceil((b[3] - b[1]) / step) + 2
+                cache = self._cache[step] = (np.full((rows, cols), np.nan) if rows * cols <= CACHE_MAX_CELLS
+                                             else np.empty((0, 0)))
             ii = np.arange(len(gx)) + i0
             jj = np.arange(len(gy)) + j0
             if ii[0] < 0 or jj[0] < 0 or ii[-1] >= cache.shape[0] or jj[-1] >= cache.shape[1]:
-                cache = None  # a box beyond the bounds: no reuse
+                cache = None  # a box beyond the bounds, or an area too large to cache: no reuse
                 known = np.full(len(pts), np.nan)
             else:
                 known = cache[np.ix_(ii, jj)].ravel()

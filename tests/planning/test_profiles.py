@@ -224,3 +224,24 @@ def test_sensing_does_not_change_paper_and_safe(profile):
     a, b = (plan_path(obs, fs.start_ne, fs.goal_ne, PlannerConfig(profile=profile, sensing=s, max_steps=40),
                       np.random.default_rng(1), fs.bounds) for s in ("region", "known"))
     assert np.array_equal(a.path, b.path)
+
+
+def test_a_vast_operating_area_is_planned_without_caching_all_of_it():
+    """The cost-to-go lattice cache spans the operating area; over 1 000 km × 1 000 km at the
+    lattice step it would be ~10^13 values (numpy: "array is too big", issue 28). Past
+    CACHE_MAX_CELLS the area is planned without reuse, and the path is the one the map's own
+    bounds give."""
+    from companion.planning import costtogo
+
+    fs, obs = _map2()
+    cfg = PlannerConfig(profile="guided", margin_m=2.0)
+    small = plan_path(obs, fs.start_ne, fs.goal_ne, cfg, np.random.default_rng(1), fs.bounds)
+    vast = plan_path(obs, fs.start_ne, fs.goal_ne, cfg, np.random.default_rng(1), (-1e6, -1e6, 1e6, 1e6))
+    assert small.success and vast.success
+    assert obs.segments_clear(vast.path[:-1], vast.path[1:]).all()
+    assert vast.length_m == pytest.approx(small.length_m, rel=0.15)
+    c = CostToGo(fs.goal_ne, (-1e6, -1e6, 1e6, 1e6))
+    c.update(obs)
+    x = fs.start_ne[None] + np.array([[1.0, 1.0]])
+    c.prepare(np.array([x[0, 0] - 5, x[0, 1] - 5, x[0, 0] + 5, x[0, 1] + 5]), obs, 10.0)
+    assert all(v.size <= costtogo.CACHE_MAX_CELLS for v in c._cache.values())

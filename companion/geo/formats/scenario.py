@@ -33,6 +33,11 @@ from companion.geo.formats._common import check_zone_count, number, origin_from
 from companion.geo.frames import LocalFrame
 
 
+
+#: How far (m) a scenario's bounds may reach from its origin: the local north-east frame is a
+#: tangent plane, and over 1 000 km (a 78 km drop of the earth's surface) it is not a map any more.
+MAX_EXTENT_M = 1_000_000.0
+
 def looks_like_scenario(obj: object) -> bool:
     return isinstance(obj, dict) and ("obstacles" in obj or obj.get("frame") == "local_ned" or "bounds" in obj)
 
@@ -130,6 +135,9 @@ def load_scenario(path: str, obj: object, origin: LocalFrame | None) -> FenceSet
     if "bounds" not in obj:
         raise FenceFileError(path, "missing 'bounds': [xmin, ymin, xmax, ymax]", "bounds")
     bounds = _box(path, "bounds", obj["bounds"])
+    if max(abs(float(v)) for v in bounds) > MAX_EXTENT_M:
+        raise FenceFileError(path, f"{list(bounds)} reach beyond {MAX_EXTENT_M / 1000:g} km from the origin: "
+                                   "a local north-east frame does not stretch that far", "bounds")
     frame = origin_from(path, "origin", obj["origin"]) if obj.get("origin") is not None else None
     obstacles = obj.get("obstacles", [])
     if not isinstance(obstacles, list):
