@@ -328,7 +328,7 @@ class _Course:
             # point), at the old profile's speed there: the same profile but for what was added
             s0 = min(r.s, self.s_cmd)
             v0 = min(self.traj.speed_at(s0) if self.traj is not None else self.v_start, self.limits.speed_mps)
-            self.traj = plan(r.points, self.limits, s0, v0, obstacles, budget_m)
+            self.traj = plan(r.points, self.limits, s0, v0, obstacles, budget_m, lag_at_end=r.reaches_goal)
             self.stale = False
             pl.flog.write("trajectory", s_m=round(s0, 3), v_start_mps=round(v0, 3),
                           planned_s=round(self.traj.duration_s, 3), end_s_m=round(self.traj.end_s, 3),

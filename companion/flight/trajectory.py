@@ -209,12 +209,17 @@ def _corners(pts: np.ndarray, obstacles: ObstacleSet | None):
 
 
 def plan(route_ne: np.ndarray, limits: Limits, s_from_m: float = 0.0, v_start_mps: float = 0.0,
-         obstacles: ObstacleSet | None = None, commit_slack_m: float = 0.0, stop_at_end: bool = True) -> Trajectory:
+         obstacles: ObstacleSet | None = None, commit_slack_m: float = 0.0, stop_at_end: bool = True,
+         lag_at_end: bool = False) -> Trajectory:
     """The time-optimal trajectory along ``route_ne`` (N, 2) from arc length ``s_from_m`` at
     ``v_start_mps`` to rest at the route's end, under ``limits`` (module docstring). With
     ``obstacles`` (inflated by the margin) arcs stay out of them and, when ``limits.commit_s`` > 0,
     each sample's commitment keeps ``margin − commit_slack_m`` from the raw zones. A start faster
-    than the route ahead allows to stop is slowed at once (the profile's first sample says so)."""
+    than the route ahead allows to stop is slowed at once (the profile's first sample says so).
+    ``lag_at_end``: the stop at the route's end (the goal) also allows for the autopilot's stop lag
+    (``limits.stop_lag_s``: v·L + v²/2a from every sample to the end), so a vehicle that starts its
+    stop late comes to rest at the goal, not past it (ArduCopter SITL at 10 m/s entered map #1's
+    goal radius at 6.3 m/s and stopped 8.5 m beyond it; the mock 7–10 m)."""
     pts = _clean(route_ne)
     cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))]) if len(pts) > 1 else np.zeros(1)
     s0 = float(np.clip(s_from_m, 0.0, cum[-1]))
@@ -262,6 +267,8 @@ def plan(route_ne: np.ndarray, limits: Limits, s_from_m: float = 0.0, v_start_mp
         cap = np.minimum(cap, np.where(np.isinf(room), limits.speed_mps, stop_cap))
     sigma = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
     v = _profile(sigma, cap, max(float(v_start_mps), 0.0), limits.accel_mps2, stop_at_end)
+    if stop_at_end and lag_at_end and limits.stop_lag_s > 0:
+        v = np.minimum(v, limits.speed_for_stop(np.maximum(sigma[-1] - sigma, 0.0)))
     ds = np.diff(sigma)
     vm = 0.5 * (v[:-1] + v[1:])
     dt = np.where(ds > 0, ds / np.maximum(vm, 1e-6), 0.0)

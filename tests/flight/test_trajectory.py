@@ -149,3 +149,19 @@ def test_the_bound_to_an_acceptance_radius_is_the_straight_run_without_the_last_
     assert time_optimal_s(route, Limits(5.0, 2.5, 2.5), arrive_within_m=1.0) == pytest.approx(2.0 + 94.0 / 5.0, rel=1e-3)
     assert time_optimal_s(route, Limits(5.0, 2.5, 2.5)) == pytest.approx(straight_bound_s(100.0, 5.0, 2.5), rel=1e-3)
     assert time_optimal_s(route, Limits(5.0, 2.5, 2.5), arrive_within_m=150.0) == 0.0
+
+
+def test_the_stop_at_the_goal_allows_for_the_autopilots_stop_lag():
+    """With ``lag_at_end`` every sample can still stop by the end counting the stop lag
+    (v·L + v²/2a ≤ distance to go): a vehicle that starts braking L late rests at the goal.
+    Without a lag, or without the flag, the profile is the plain one."""
+    route = np.array([[0.0, 0.0], [80.0, 0.0]])
+    lag = Limits(10.0, 2.5, 2.5, 3.0, stop_lag_s=1.0)
+    plain = plan(route, lag)
+    tr = plan(route, lag, lag_at_end=True)
+    togo = tr.end_s - tr.s_m
+    assert np.all(lag.stop_m(tr.v_mps) <= togo + 1e-6)
+    assert np.any(lag.stop_m(plain.v_mps) > togo + 0.5)  # the plain stop would end past the goal for a late start
+    assert tr.v_mps[-1] == 0.0 and tr.duration_s > plain.duration_s
+    no_lag = Limits(10.0, 2.5, 2.5, 3.0)
+    assert np.array_equal(plan(route, no_lag, lag_at_end=True).v_mps, plan(route, no_lag).v_mps)
