@@ -150,8 +150,9 @@ async def cruise(pl: Cruising, goal: np.ndarray, alt_m: float, pace: Pace) -> st
             course.stale = True
         route.project(p)
         vel = np.asarray(v.state.velocity_ned[:2], dtype=float)
-        governor.observe(pl, course, limits, v.state.tilt_rad, float(np.hypot(*vel)), v.vehicle_time_s(),
-                         course.planned_speed_at_vehicle(), float(np.hypot(*(route.points_at(np.array([route.s]))[0] - p))))
+        if governor.windy:  # the governor acts only in a wind: nothing to compute for it in calm air
+            governor.observe(pl, course, limits, v.state.tilt_rad, float(np.hypot(*vel)), v.vehicle_time_s(),
+                             course.planned_speed_at_vehicle(), route.off_route_m(p))
         local = near.of(pl.obstacles, p)
         course.update(pl, local, budget, v.vehicle_time_s(), vel)
         pick: tuple[np.ndarray, np.ndarray | None, dict] | None

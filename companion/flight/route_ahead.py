@@ -69,6 +69,18 @@ class RouteAhead:
         self.s, self._seg = max(self.s, best_s), best_i
         return self.s
 
+    def off_route_m(self, p_ne: np.ndarray) -> float:
+        """How far (m) ``p_ne`` is from the route's point at the progress ``s`` (on the segment the
+        vehicle was last projected on: no search, no copy of the route)."""
+        p = np.asarray(p_ne, dtype=float).reshape(2)
+        if len(self._pts) == 1:
+            return float(np.hypot(*(self._pts[0] - p)))
+        i = self._seg
+        a, b = self._pts[i], self._pts[i + 1]
+        length = self._cum[i + 1] - self._cum[i]
+        t = 0.0 if length <= 0.0 else min(1.0, max(0.0, (self.s - self._cum[i]) / length))
+        return float(np.hypot(*(a + t * (b - a) - p)))
+
     def points_at(self, s_m: np.ndarray) -> np.ndarray:
         """(K, 2) points at the arc lengths ``s_m`` (K,), clamped to the route."""
         cum = np.asarray(self._cum)

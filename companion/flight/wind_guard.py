@@ -92,9 +92,9 @@ async def land_in_wind(vehicle, on_event: Callable[..., None], rate_hz: float, t
     """Bring the vehicle down where it is after :class:`WindBeyondLimit` (the flight's tasks have
     ended): while the companion still commands the guided mode above ``floor_m`` + 1 m, stream the
     point it is at, at ``floor_m`` above home, until it is down there (or as long as that descent
-    takes at 0.5 m/s, plus 5 s) and back over the point (``BACK_OVER_WAIT_S`` at most); then LAND — switched while the stream still runs, so PX4 leaves
-    OFFBOARD for LAND, not for its offboard-loss failsafe — and wait for the touchdown. Bounded by
-    the caller's timeout."""
+    takes at 0.5 m/s, plus 5 s) and back over the point (``BACK_OVER_WAIT_S`` at most); then LAND,
+    switched while the stream still runs (so PX4 leaves OFFBOARD for LAND, not for its
+    offboard-loss failsafe), and wait for the touchdown. Bounded by the caller's timeout."""
     guided = vehicle.dialect.guided_mode
     alt = vehicle.altitude_m()
     if not (vehicle.commanding and vehicle.state.mode == guided and alt > floor_m + 1.0):

@@ -55,3 +55,14 @@ def test_projection_follows_the_vehicle_along_a_folded_route():
     s = r.project(np.array([15.0, 1.0]))
     assert abs(s - 26.0) < 1e-9
     assert r.ahead_m() == r.length_m - s
+
+
+@settings(max_examples=100, deadline=None)
+@given(points, st.lists(st.tuples(coord, coord), min_size=1, max_size=6))
+def test_off_route_is_the_distance_to_the_point_at_the_progress(pts, walk):
+    r = _route(pts)
+    for w in walk:
+        p = np.array(w, dtype=float)
+        r.project(p)
+        at = r.points_at(np.array([r.s]))[0]
+        assert abs(r.off_route_m(p) - float(np.hypot(*(at - p)))) < 1e-6

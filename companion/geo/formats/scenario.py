@@ -32,11 +32,10 @@ from companion.geo.fences import FenceSet, Zone, circle_zone, open_ring, rect_zo
 from companion.geo.formats._common import check_zone_count, number, origin_from
 from companion.geo.frames import LocalFrame
 
-
-
 #: How far (m) a scenario's bounds may reach from its origin: the local north-east frame is a
 #: tangent plane, and over 1 000 km (a 78 km drop of the earth's surface) it is not a map any more.
 MAX_EXTENT_M = 1_000_000.0
+
 
 def looks_like_scenario(obj: object) -> bool:
     return isinstance(obj, dict) and ("obstacles" in obj or obj.get("frame") == "local_ned" or "bounds" in obj)
